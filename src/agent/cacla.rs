@@ -1,0 +1,392 @@
+//! CACLA, the Continuous Actor-Critic Learning Automaton (van Hasselt & Wiering 2007), as used
+//! in the paper (Sec. 3 and 4): actor and critic MLPs with 20 tanh hidden units, Gaussian
+//! exploration around the actor's output, an experience-replay critic (most recent 1M
+//! transitions, one minibatch SGD step of 1000 per environment step) and the CACLA actor rule:
+//! move the actor towards the taken action only when the TD error is positive.
+//!
+//! Order of one [`Cacla::learn`] step (this order is part of the algorithm and of the
+//! bit-identical resume guarantee):
+//! 1. `delta = r + gamma V(s') - V(s)` for the *online* transition with the critic *before*
+//!    its update (as in van Hasselt & Wiering's CACLA; `V(s')` dropped when `terminal`);
+//! 2. the transition is pushed into the replay buffer;
+//! 3. one critic minibatch SGD step (targets `r_b + gamma V(s'_b)` with the same, pre-update
+//!    critic, held fixed during the step);
+//! 4. if `delta > 0`: one actor SGD step on `0.5 |actor(s) - a|^2`;
+//! 5. NaN guard on both networks.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+
+use super::mlp::{BatchWorkspace, Mlp, Workspace};
+use super::replay::{MiniBatch, ReplayBuffer};
+use super::{check_finite, check_len, Agent, AgentError, StepInfo, Transition};
+
+/// CACLA hyper-parameters.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct CaclaConfig {
+    /// Hidden tanh units of actor and critic (one hidden layer). Paper Sec. 4: "2-layer, fully
+    /// connected MLPs of 20 tanh hidden units". Default 20.
+    pub hidden: usize,
+    /// Actor SGD learning rate. Paper Sec. 4: "The learning rate was set to 0.01". Default 0.01.
+    pub lr_actor: f32,
+    /// Critic SGD learning rate (per minibatch step on the batch-mean loss). Paper Sec. 4:
+    /// 0.01. Default 0.01.
+    pub lr_critic: f32,
+    /// Reward discount. Paper Sec. 4: "The reward discount was 0.99". Default 0.99.
+    pub gamma: f32,
+    /// Standard deviation of the Gaussian exploration noise, in action units (`[-1, 1]` = +-10
+    /// degrees). Paper Sec. 4: "standard deviation of 0.3". Default 0.3.
+    pub sigma: f32,
+    /// Replay buffer capacity (most recent transitions kept). Paper Sec. 4: "the most recent
+    /// 1M state transitions". Default 1,000,000.
+    pub replay_capacity: usize,
+    /// Critic minibatch size, one minibatch SGD step per environment step. Paper Sec. 4:
+    /// "mini-batch SGD with batch size 1000". Default 1000.
+    pub batch_size: usize,
+    /// Bound of every action component: actions are clamped to `[-action_bound, action_bound]`.
+    /// Default 1.0 (the environment maps 1.0 to 10 degrees, paper Sec. 4's clamp).
+    pub action_bound: f32,
+}
+
+impl Default for CaclaConfig {
+    fn default() -> Self {
+        CaclaConfig {
+            hidden: 20,
+            lr_actor: 0.01,
+            lr_critic: 0.01,
+            gamma: 0.99,
+            sigma: 0.3,
+            replay_capacity: 1_000_000,
+            batch_size: 1000,
+            action_bound: 1.0,
+        }
+    }
+}
+
+/// `name = value: expected ...` unless `ok`.
+pub(crate) fn require(
+    ok: bool,
+    name: &str,
+    value: impl std::fmt::Display,
+    range: &str,
+) -> Result<(), String> {
+    if ok {
+        Ok(())
+    } else {
+        Err(format!("{name} = {value}: expected {range}"))
+    }
+}
+
+impl CaclaConfig {
+    /// Checks every field; the message names the field, its value and the accepted range.
+    pub fn validate(&self) -> Result<(), String> {
+        require(self.hidden >= 1, "hidden", self.hidden, "an integer >= 1")?;
+        let lr = |v: f32| v.is_finite() && v > 0.0;
+        require(lr(self.lr_actor), "lr_actor", self.lr_actor, "a number > 0")?;
+        require(
+            lr(self.lr_critic),
+            "lr_critic",
+            self.lr_critic,
+            "a number > 0",
+        )?;
+        require(
+            (0.0..=1.0).contains(&self.gamma),
+            "gamma",
+            self.gamma,
+            "a number in [0, 1]",
+        )?;
+        require(
+            self.sigma.is_finite() && self.sigma > 0.0,
+            "sigma",
+            self.sigma,
+            "a number > 0",
+        )?;
+        require(
+            self.replay_capacity >= 1,
+            "replay_capacity",
+            self.replay_capacity,
+            "an integer >= 1",
+        )?;
+        require(
+            self.batch_size >= 1,
+            "batch_size",
+            self.batch_size,
+            "an integer >= 1",
+        )?;
+        require(
+            self.action_bound.is_finite() && self.action_bound > 0.0,
+            "action_bound",
+            self.action_bound,
+            "a number > 0",
+        )
+    }
+}
+
+/// Buffers reused across steps (not part of the state; rebuilt lazily after loading).
+#[derive(Clone, Debug, Default)]
+struct Scratch {
+    ws: Workspace,
+    batch_ws: BatchWorkspace,
+    mb: MiniBatch,
+    targets: Vec<f32>,
+}
+
+/// The CACLA agent.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Cacla {
+    config: CaclaConfig,
+    obs_dim: usize,
+    action_dim: usize,
+    actor: Mlp,
+    critic: Mlp,
+    replay: ReplayBuffer,
+    /// One stream for network initialisation, exploration noise and minibatch sampling.
+    rng: ChaCha8Rng,
+    /// Environment steps learned from.
+    steps: u64,
+    #[serde(skip)]
+    scratch: Scratch,
+}
+
+impl Cacla {
+    /// A CACLA agent for observations of `obs_dim` and actions of `action_dim` floats. The
+    /// RNG is `ChaCha8Rng::seed_from_u64(seed)`; it initialises actor then critic.
+    pub fn new(
+        obs_dim: usize,
+        action_dim: usize,
+        config: &CaclaConfig,
+        seed: u64,
+    ) -> Result<Self, AgentError> {
+        config.validate().map_err(AgentError::InvalidConfig)?;
+        if obs_dim == 0 || action_dim == 0 {
+            return Err(AgentError::InvalidConfig(format!(
+                "obs_dim = {obs_dim}, action_dim = {action_dim}: expected integers >= 1"
+            )));
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let actor = Mlp::new(&[obs_dim, config.hidden, action_dim], &mut rng)?;
+        let critic = Mlp::new(&[obs_dim, config.hidden, 1], &mut rng)?;
+        let replay = ReplayBuffer::new(obs_dim, action_dim, config.replay_capacity)?;
+        let scratch = Scratch {
+            batch_ws: BatchWorkspace::new(&critic, config.batch_size),
+            mb: MiniBatch::with_capacity(obs_dim, action_dim, config.batch_size),
+            targets: Vec::with_capacity(config.batch_size),
+            ws: Workspace::new(),
+        };
+        Ok(Cacla {
+            config: config.clone(),
+            obs_dim,
+            action_dim,
+            actor,
+            critic,
+            replay,
+            rng,
+            steps: 0,
+            scratch,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &CaclaConfig {
+        &self.config
+    }
+
+    /// Observation width.
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    /// Action width.
+    pub fn action_dim(&self) -> usize {
+        self.action_dim
+    }
+
+    /// The actor network.
+    pub fn actor(&self) -> &Mlp {
+        &self.actor
+    }
+
+    /// Mutable actor (tests, warm starts).
+    pub fn actor_mut(&mut self) -> &mut Mlp {
+        &mut self.actor
+    }
+
+    /// The critic network.
+    pub fn critic(&self) -> &Mlp {
+        &self.critic
+    }
+
+    /// Mutable critic (tests, warm starts).
+    pub fn critic_mut(&mut self) -> &mut Mlp {
+        &mut self.critic
+    }
+
+    /// The replay buffer.
+    pub fn replay(&self) -> &ReplayBuffer {
+        &self.replay
+    }
+
+    /// Mutable replay buffer (e.g. to pre-fill it in benchmarks).
+    pub fn replay_mut(&mut self) -> &mut ReplayBuffer {
+        &mut self.replay
+    }
+
+    /// Number of transitions learned from.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// Critic value `V(obs)`.
+    pub fn value(&mut self, obs: &[f32]) -> f32 {
+        self.critic.forward(obs, &mut self.scratch.ws)[0]
+    }
+
+    /// Actor output clamped to the action bound, written to `action`.
+    fn actor_output(&mut self, obs: &[f32], action: &mut [f32]) {
+        assert_eq!(obs.len(), self.obs_dim, "observation width");
+        assert_eq!(action.len(), self.action_dim, "action width");
+        let b = self.config.action_bound;
+        let out = self.actor.forward(obs, &mut self.scratch.ws);
+        for (a, &o) in action.iter_mut().zip(out) {
+            *a = o.clamp(-b, b);
+        }
+    }
+
+    /// Validates a transition's widths and values.
+    pub(crate) fn check_transition(&self, t: &Transition) -> Result<(), AgentError> {
+        check_len("obs", t.obs, self.obs_dim)?;
+        check_len("next_obs", t.next_obs, self.obs_dim)?;
+        check_len("action", t.action, self.action_dim)?;
+        check_finite("obs", t.obs)?;
+        check_finite("next_obs", t.next_obs)?;
+        check_finite("action", t.action)?;
+        if !t.reward.is_finite() {
+            return Err(AgentError::NonFiniteInput("reward"));
+        }
+        Ok(())
+    }
+
+    /// One CACLA step on `t` with reward `t.reward` (ICAC passes external + intrinsic).
+    /// Returns the TD error of the online transition and whether the actor was updated.
+    pub(crate) fn learn_transition(&mut self, t: &Transition) -> Result<(f32, bool), AgentError> {
+        self.check_transition(t)?;
+        let gamma = self.config.gamma;
+        // 1. TD error with the pre-update critic (CACLA, van Hasselt & Wiering 2007):
+        //    delta = r + gamma V(s') - V(s), no bootstrap when the goal was reached.
+        let v_next = if t.terminal {
+            0.0
+        } else {
+            self.critic.forward(t.next_obs, &mut self.scratch.ws)[0]
+        };
+        let v = self.critic.forward(t.obs, &mut self.scratch.ws)[0];
+        let delta = t.reward + gamma * v_next - v;
+        if !delta.is_finite() {
+            return Err(AgentError::NonFinite {
+                network: "critic".into(),
+            });
+        }
+
+        // 2.-3. Experience-replay critic: one minibatch SGD step (paper Sec. 4).
+        self.replay.push(t)?;
+        self.critic_step()?;
+
+        // 4. CACLA actor rule: if delta > 0, move actor(s) towards the taken action a
+        //    (van Hasselt & Wiering 2007), not gradient ascent on V.
+        let updated = delta > 0.0;
+        if updated {
+            let loss = self.actor.train_towards(
+                t.obs,
+                t.action,
+                self.config.lr_actor,
+                &mut self.scratch.ws,
+            );
+            if !loss.is_finite() || !self.actor.is_finite() {
+                return Err(AgentError::NonFinite {
+                    network: "actor".into(),
+                });
+            }
+        }
+        // 5. NaN guard (cheap: a few hundred parameters each).
+        if !self.actor.is_finite() {
+            return Err(AgentError::NonFinite {
+                network: "actor".into(),
+            });
+        }
+        if !self.critic.is_finite() {
+            return Err(AgentError::NonFinite {
+                network: "critic".into(),
+            });
+        }
+        self.steps += 1;
+        Ok((delta, updated))
+    }
+
+    /// One critic minibatch SGD step on `0.5 (V(s_b) - y_b)^2`, `y_b = r_b + gamma V(s'_b)`
+    /// (`V(s'_b)` dropped for terminal samples), targets from the pre-step critic.
+    fn critic_step(&mut self) -> Result<(), AgentError> {
+        let sc = &mut self.scratch;
+        self.replay
+            .sample(self.config.batch_size, &mut self.rng, &mut sc.mb);
+        let n = sc.mb.len;
+        let gamma = self.config.gamma;
+        // TD(0) targets y_b = r_b + gamma (1 - terminal_b) V(s'_b) (Sutton & Barto 1998).
+        let v_next = self
+            .critic
+            .forward_batch(&sc.mb.next_obs, n, &mut sc.batch_ws);
+        sc.targets.clear();
+        for ((r, term), v) in sc.mb.rewards.iter().zip(&sc.mb.terminals).zip(v_next) {
+            sc.targets.push(r + gamma * (1.0 - term) * v);
+        }
+        let loss = self.critic.train_batch_towards(
+            &sc.mb.obs,
+            &sc.targets,
+            n,
+            self.config.lr_critic,
+            &mut sc.batch_ws,
+        );
+        if !loss.is_finite() {
+            return Err(AgentError::NonFinite {
+                network: "critic".into(),
+            });
+        }
+        Ok(())
+    }
+}
+
+impl Agent for Cacla {
+    /// `a = clamp(actor(s) + N(0, sigma^2))` per component (paper Sec. 4).
+    fn act(&mut self, obs: &[f32], action: &mut [f32]) {
+        assert_eq!(obs.len(), self.obs_dim, "observation width");
+        assert_eq!(action.len(), self.action_dim, "action width");
+        let b = self.config.action_bound;
+        let normal = Normal::new(0.0f32, self.config.sigma).expect("sigma validated > 0");
+        let out = self.actor.forward(obs, &mut self.scratch.ws);
+        for (a, &o) in action.iter_mut().zip(out) {
+            *a = (o + normal.sample(&mut self.rng)).clamp(-b, b);
+        }
+    }
+
+    fn act_greedy(&mut self, obs: &[f32], action: &mut [f32]) {
+        self.actor_output(obs, action);
+    }
+
+    fn learn(&mut self, t: &Transition) -> Result<StepInfo, AgentError> {
+        let (td_error, actor_updated) = self.learn_transition(t)?;
+        Ok(StepInfo {
+            td_error,
+            actor_updated,
+            ..StepInfo::default()
+        })
+    }
+
+    fn needs_observation(&self) -> bool {
+        true
+    }
+
+    fn name(&self) -> &'static str {
+        "cacla"
+    }
+}

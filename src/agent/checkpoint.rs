@@ -1,0 +1,250 @@
+//! Checkpoints: any `Serialize` agent state to a compact, checksummed file, and back.
+//!
+//! # File format (all integers little-endian)
+//! ```text
+//! offset  size  content
+//! 0       8     magic  b"SFAICKP1"
+//! 8       4     format version (u32, currently 1)
+//! 12      8     J = length of the JSON part (u64)
+//! 20      8     B = length of the binary part (u64)
+//! 28      J     JSON (serde_json) of the state; big f32 arrays appear as
+//!               {"blob_offset": o, "blob_len": n} references into the binary part
+//! 28+J    B     binary part: the f32 arrays, little-endian, back to back
+//! 28+J+B  8     FNV-1a 64 checksum of bytes [0, 28+J+B)
+//! ```
+//! Every `Vec<f32>` field marked `#[serde(with = "f32_blob")]` (network parameters, ITM
+//! weights, replay storage, error windows) goes to the binary part, so f32 values (NaN
+//! included) round-trip bit-exactly and a full replay buffer (1M x 43 floats) costs 172 MB
+//! instead of ~1 GB of JSON. Outside a checkpoint (plain `serde_json::to_string`) those
+//! fields serialise as ordinary number arrays.
+//!
+//! The RNGs (`ChaCha8Rng`, rand_chacha's `serde` feature) store seed, stream and word
+//! position, so a resumed run draws exactly the numbers an uninterrupted run would.
+//!
+//! Loading checks magic, version, lengths against the file size and the checksum before
+//! parsing, and blob references against the binary part, so a corrupt file gives
+//! [`AgentError::CorruptCheckpoint`], never a panic.
+
+use std::cell::RefCell;
+use std::fs;
+use std::io::Write;
+use std::path::Path;
+
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+
+use super::AgentError;
+
+const MAGIC: &[u8; 8] = b"SFAICKP1";
+const VERSION: u32 = 1;
+const HEADER: usize = 8 + 4 + 8 + 8;
+
+thread_local! {
+    /// Binary part being written by the current `save_checkpoint` on this thread.
+    static BLOB_OUT: RefCell<Option<Vec<u8>>> = const { RefCell::new(None) };
+    /// Binary part being read by the current `load_checkpoint` on this thread.
+    static BLOB_IN: RefCell<Option<Vec<u8>>> = const { RefCell::new(None) };
+}
+
+/// FNV-1a 64-bit hash (simple, dependency-free
+/// corruption check; not cryptographic).
+fn fnv1a64(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+/// Serialises `state` into checkpoint bytes (see the module docs for the format).
+pub fn to_checkpoint_bytes<T: Serialize>(state: &T) -> Result<Vec<u8>, AgentError> {
+    BLOB_OUT.with(|b| *b.borrow_mut() = Some(Vec::new()));
+    let json = serde_json::to_vec(state);
+    let blob = BLOB_OUT.with(|b| b.borrow_mut().take()).unwrap_or_default();
+    let json = json?;
+    let mut out = Vec::with_capacity(HEADER + json.len() + blob.len() + 8);
+    out.extend_from_slice(MAGIC);
+    out.extend_from_slice(&VERSION.to_le_bytes());
+    out.extend_from_slice(&(json.len() as u64).to_le_bytes());
+    out.extend_from_slice(&(blob.len() as u64).to_le_bytes());
+    out.extend_from_slice(&json);
+    out.extend_from_slice(&blob);
+    let sum = fnv1a64(&out);
+    out.extend_from_slice(&sum.to_le_bytes());
+    Ok(out)
+}
+
+/// Parses checkpoint bytes; `path` is only used in error messages.
+pub fn from_checkpoint_bytes<T: DeserializeOwned>(
+    bytes: &[u8],
+    path: &Path,
+) -> Result<T, AgentError> {
+    let corrupt = |reason: String| AgentError::CorruptCheckpoint {
+        path: path.to_path_buf(),
+        reason,
+    };
+    if bytes.len() < HEADER + 8 {
+        return Err(corrupt(format!(
+            "file has {} bytes, shorter than the {}-byte header",
+            bytes.len(),
+            HEADER + 8
+        )));
+    }
+    if &bytes[..8] != MAGIC {
+        return Err(corrupt(
+            "bad magic: not an sfa-icac agent checkpoint".into(),
+        ));
+    }
+    let u64_at = |o: usize| u64::from_le_bytes(bytes[o..o + 8].try_into().expect("8 bytes"));
+    let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
+    if version != VERSION {
+        return Err(corrupt(format!(
+            "format version {version}, this build reads version {VERSION}"
+        )));
+    }
+    let (json_len, blob_len) = (u64_at(12), u64_at(20));
+    let expected = (HEADER as u64)
+        .checked_add(json_len)
+        .and_then(|v| v.checked_add(blob_len))
+        .and_then(|v| v.checked_add(8));
+    if expected != Some(bytes.len() as u64) {
+        return Err(corrupt(format!(
+            "length mismatch: header announces {json_len} + {blob_len} payload bytes, file has {}",
+            bytes.len()
+        )));
+    }
+    let body = bytes.len() - 8;
+    let stored = u64_at(body);
+    let actual = fnv1a64(&bytes[..body]);
+    if stored != actual {
+        return Err(corrupt(format!(
+            "checksum mismatch (stored {stored:#018x}, computed {actual:#018x})"
+        )));
+    }
+    let json_end = HEADER + json_len as usize;
+    let json = &bytes[HEADER..json_end];
+    BLOB_IN.with(|b| *b.borrow_mut() = Some(bytes[json_end..body].to_vec()));
+    let parsed = serde_json::from_slice(json);
+    BLOB_IN.with(|b| *b.borrow_mut() = None);
+    parsed.map_err(|e| corrupt(format!("cannot decode state: {e}")))
+}
+
+/// Writes `state` to `path` atomically (temporary file in the same directory, then rename).
+pub fn save_checkpoint<T: Serialize>(path: impl AsRef<Path>, state: &T) -> Result<(), AgentError> {
+    let path = path.as_ref();
+    let bytes = to_checkpoint_bytes(state)?;
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = std::path::PathBuf::from(tmp);
+    {
+        let mut f = fs::File::create(&tmp)?;
+        f.write_all(&bytes)?;
+        f.sync_all()?;
+    }
+    fs::rename(&tmp, path)?;
+    Ok(())
+}
+
+/// Reads a state written by [`save_checkpoint`].
+pub fn load_checkpoint<T: DeserializeOwned>(path: impl AsRef<Path>) -> Result<T, AgentError> {
+    let path = path.as_ref();
+    let bytes = fs::read(path)?;
+    from_checkpoint_bytes(&bytes, path)
+}
+
+/// `#[serde(with = "f32_blob")]` for `Vec<f32>`: inside a checkpoint the values go to the
+/// binary part (bit-exact), elsewhere they are a plain array of numbers.
+pub mod f32_blob {
+    use std::fmt;
+
+    use serde::de::{self, MapAccess, SeqAccess, Visitor};
+    use serde::ser::SerializeStruct;
+    use serde::{Deserializer, Serializer};
+
+    use super::{BLOB_IN, BLOB_OUT};
+
+    /// Serialises `v` (see the module docs).
+    pub fn serialize<S: Serializer>(v: &[f32], s: S) -> Result<S::Ok, S::Error> {
+        let offset = BLOB_OUT.with(|b| {
+            b.borrow_mut().as_mut().map(|blob| {
+                let o = blob.len();
+                blob.reserve(v.len() * 4);
+                for x in v {
+                    blob.extend_from_slice(&x.to_le_bytes());
+                }
+                o
+            })
+        });
+        match offset {
+            Some(o) => {
+                let mut st = s.serialize_struct("F32Blob", 2)?;
+                st.serialize_field("blob_offset", &(o as u64))?;
+                st.serialize_field("blob_len", &(v.len() as u64))?;
+                st.end()
+            }
+            None => s.collect_seq(v.iter()),
+        }
+    }
+
+    struct BlobVisitor;
+
+    impl<'de> Visitor<'de> for BlobVisitor {
+        type Value = Vec<f32>;
+
+        fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+            f.write_str("an array of f32 or a checkpoint blob reference")
+        }
+
+        fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Vec<f32>, A::Error> {
+            let mut v = Vec::with_capacity(seq.size_hint().unwrap_or(0));
+            while let Some(x) = seq.next_element::<Option<f32>>()? {
+                v.push(x.unwrap_or(f32::NAN)); // serde_json writes NaN as null
+            }
+            Ok(v)
+        }
+
+        fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Vec<f32>, A::Error> {
+            let (mut off, mut len) = (None, None);
+            while let Some(k) = map.next_key::<String>()? {
+                match k.as_str() {
+                    "blob_offset" => off = Some(map.next_value::<u64>()?),
+                    "blob_len" => len = Some(map.next_value::<u64>()?),
+                    other => {
+                        return Err(de::Error::unknown_field(
+                            other,
+                            &["blob_offset", "blob_len"],
+                        ))
+                    }
+                }
+            }
+            let off = off.ok_or_else(|| de::Error::missing_field("blob_offset"))? as usize;
+            let len = len.ok_or_else(|| de::Error::missing_field("blob_len"))? as usize;
+            BLOB_IN.with(|b| {
+                let b = b.borrow();
+                let blob = b
+                    .as_ref()
+                    .ok_or_else(|| de::Error::custom("blob reference outside a checkpoint"))?;
+                let end = len
+                    .checked_mul(4)
+                    .and_then(|n| n.checked_add(off))
+                    .filter(|&e| e <= blob.len())
+                    .ok_or_else(|| {
+                        de::Error::custom(format!(
+                            "blob [{off}, +{len} f32) outside the {}-byte binary part",
+                            blob.len()
+                        ))
+                    })?;
+                Ok(blob[off..end]
+                    .chunks_exact(4)
+                    .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
+                    .collect())
+            })
+        }
+    }
+
+    /// Deserialises what [`serialize`] wrote.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f32>, D::Error> {
+        d.deserialize_any(BlobVisitor)
+    }
+}

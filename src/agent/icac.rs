@@ -1,0 +1,419 @@
+//! ICAC, the Intrinsically motivated Continuous Actor-Critic (Hafez et al. 2017; paper Sec. 3):
+//! CACLA trained on external + intrinsic reward. The intrinsic reward comes from a
+//! multi-predictor network: an ITM over the SFA state whose every node owns a forward model
+//! (MLP, 20 tanh hidden units) predicting the next state from state and action.
+//!
+//! One [`Icac::learn`] step for `(s_t, a_t, r_t, s_{t+1})`, following the paper's Fig. 1
+//! ("The SFA network then computes a state representation which the Multi-predictor Network
+//! uses to adapt its topology and, along with the current action, to update the learning
+//! progress of the predictor corresponding to the best-matching node from the previous
+//! timestep"):
+//! 1. `n` = best-matching ITM node of `s_t` (map as it was when `s_t` was seen; the very first
+//!    state seeds the map);
+//! 2. `n`'s forward model predicts `s_{t+1}` from `(s_t, a_t)`; prediction error
+//!    `e = |pred - s_{t+1}|` (Euclidean); one SGD step on `0.5 |pred - s_{t+1}|^2`;
+//! 3. learning progress of `n` from its error history ([`LearningProgress`]);
+//! 4. the ITM adapts to `s_{t+1}`; the perception error is the distance from `s_{t+1}` to its
+//!    best-matching node *before* that adaptation (novel states are far from every node);
+//! 5. `r_int = w_lp * LP + w_per * perception_error`; CACLA learns from
+//!    `(s_t, a_t, r_t + r_int, s_{t+1})`.
+//!
+//! Only the first `state_dim` observation entries (the SFA output) feed the ITM and the
+//! predictors; actor and critic see the whole observation (SFA output + goal).
+//!
+//! New ITM nodes start with a copy of the winner's predictor and an *empty* error history:
+//! the inherited model is a good starting point, but the winner's errors were measured in a
+//! different region, and mixing them in would create spurious learning progress.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::cacla::{require, Cacla, CaclaConfig};
+use super::checkpoint::f32_blob;
+use super::itm::{Itm, ItmConfig, NodeId};
+use super::mlp::{Mlp, Workspace};
+use super::{Agent, AgentError, StepInfo, Transition};
+
+/// ICAC's intrinsic-motivation hyper-parameters (CACLA's and the ITM's are separate).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct IcacConfig {
+    /// Weight of the learning progress in the intrinsic reward. Default 1.0: LP is normalised
+    /// by the largest recent average error, so it lies in about [-1, 1] and is typically
+    /// +-0.01..0.3; weight 1 makes it comparable to the dense external reward (minus the
+    /// gripper-goal distance, order 0.1-1 per step) without swamping the +10 goal reward.
+    pub w_lp: f32,
+    /// Weight of the perception error (distance of the state to its best-matching node) in
+    /// the intrinsic reward. Default 0.1: that distance is mostly below `e_max` (2.0) and
+    /// grows to a few units for novel states, so 0.1 gives up to ~0.2-0.5 per step, a
+    /// novelty bonus that does not dominate the task reward.
+    pub w_per: f32,
+    /// Number of most recent prediction errors averaged per node. Default 40 (the issue's
+    /// reading of Hafez et al.'s ICAC: a window long enough to average out noise of single
+    /// transitions, short enough to follow learning).
+    pub error_window: usize,
+    /// Number of most recent averages kept per node; LP compares the oldest with the newest.
+    /// Default 20 (ICAC; LP is the drop of the average error over 20 steps).
+    pub average_window: usize,
+    /// Hidden tanh units of every forward model. Default 20 (paper Sec. 4: "The predictors are
+    /// 2-layer MLPs", same size as actor and critic).
+    pub predictor_hidden: usize,
+    /// SGD learning rate of the forward models (one step per transition). Default 0.01 (paper
+    /// Sec. 4: "The learning rate was set to 0.01").
+    pub predictor_lr: f32,
+}
+
+impl Default for IcacConfig {
+    fn default() -> Self {
+        IcacConfig {
+            w_lp: 1.0,
+            w_per: 0.1,
+            error_window: 40,
+            average_window: 20,
+            predictor_hidden: 20,
+            predictor_lr: 0.01,
+        }
+    }
+}
+
+impl IcacConfig {
+    /// Checks every field; the message names the field, its value and the accepted range.
+    pub fn validate(&self) -> Result<(), String> {
+        let w = |v: f32| v.is_finite() && v >= 0.0;
+        require(w(self.w_lp), "w_lp", self.w_lp, "a number >= 0")?;
+        require(w(self.w_per), "w_per", self.w_per, "a number >= 0")?;
+        require(
+            self.error_window >= 1,
+            "error_window",
+            self.error_window,
+            "an integer >= 1",
+        )?;
+        require(
+            self.average_window >= 2,
+            "average_window",
+            self.average_window,
+            "an integer >= 2",
+        )?;
+        require(
+            self.predictor_hidden >= 1,
+            "predictor_hidden",
+            self.predictor_hidden,
+            "an integer >= 1",
+        )?;
+        require(
+            self.predictor_lr.is_finite() && self.predictor_lr > 0.0,
+            "predictor_lr",
+            self.predictor_lr,
+            "a number > 0",
+        )
+    }
+}
+
+/// Fixed-capacity ring of f32 (oldest overwritten first).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+struct Ring {
+    capacity: usize,
+    head: usize,
+    #[serde(with = "f32_blob")]
+    data: Vec<f32>,
+}
+
+impl Ring {
+    fn new(capacity: usize) -> Self {
+        Ring {
+            capacity,
+            head: 0,
+            data: Vec::with_capacity(capacity),
+        }
+    }
+
+    fn push(&mut self, v: f32) {
+        if self.data.len() < self.capacity {
+            self.data.push(v);
+        } else {
+            self.data[self.head] = v;
+            self.head = (self.head + 1) % self.capacity;
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.data.len()
+    }
+
+    fn oldest(&self) -> Option<f32> {
+        if self.data.len() < self.capacity {
+            self.data.first().copied()
+        } else {
+            Some(self.data[self.head])
+        }
+    }
+
+    fn newest(&self) -> Option<f32> {
+        if self.data.len() < self.capacity {
+            self.data.last().copied()
+        } else {
+            Some(self.data[(self.head + self.capacity - 1) % self.capacity])
+        }
+    }
+
+    fn mean(&self) -> f32 {
+        self.data.iter().sum::<f32>() / self.data.len().max(1) as f32
+    }
+
+    fn max(&self) -> f32 {
+        self.data.iter().copied().fold(f32::NEG_INFINITY, f32::max)
+    }
+}
+
+/// Learning progress of one forward model (ICAC, Hafez et al. 2017): the last
+/// `error_window` prediction errors and the last `average_window` averages of them;
+/// `LP = (oldest kept average - current average) / largest kept average`.
+/// Positive while the error falls, about 0 when it is flat, negative when it rises.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct LearningProgress {
+    errors: Ring,
+    averages: Ring,
+}
+
+impl LearningProgress {
+    /// An empty history.
+    pub fn new(error_window: usize, average_window: usize) -> Self {
+        LearningProgress {
+            errors: Ring::new(error_window.max(1)),
+            averages: Ring::new(average_window.max(2)),
+        }
+    }
+
+    /// Records one prediction error and returns the learning progress after it.
+    pub fn push(&mut self, error: f32) -> f32 {
+        self.errors.push(error);
+        self.averages.push(self.errors.mean());
+        self.progress()
+    }
+
+    /// Current learning progress (0 until two averages exist, or when every kept average is
+    /// 0, which would make the normalisation divide by zero).
+    pub fn progress(&self) -> f32 {
+        if self.averages.len() < 2 {
+            return 0.0;
+        }
+        let (oldest, current) = (
+            self.averages.oldest().expect("len >= 2"),
+            self.averages.newest().expect("len >= 2"),
+        );
+        let largest = self.averages.max();
+        if largest.is_nan() || largest <= f32::EPSILON {
+            return 0.0;
+        }
+        // LP = (oldest average - current average) / largest average (ICAC).
+        (oldest - current) / largest
+    }
+
+    /// The most recent average error (0 when empty).
+    pub fn current_average(&self) -> f32 {
+        self.averages.newest().unwrap_or(0.0)
+    }
+
+    /// Number of errors recorded (up to the window).
+    pub fn errors_recorded(&self) -> usize {
+        self.errors.len()
+    }
+}
+
+/// What every ITM node owns: its forward model and its error history.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct NodeModel {
+    /// Forward model `[s, a] -> s'`.
+    pub predictor: Mlp,
+    /// Learning-progress tracker of `predictor`.
+    pub progress: LearningProgress,
+}
+
+/// Reused buffers (not state).
+#[derive(Clone, Debug, Default)]
+struct Scratch {
+    ws: Workspace,
+    input: Vec<f32>,
+    d_out: Vec<f32>,
+}
+
+/// The ICAC agent.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Icac {
+    config: IcacConfig,
+    state_dim: usize,
+    action_dim: usize,
+    cacla: Cacla,
+    itm: Itm<NodeModel>,
+    /// Initialises the first forward model: `ChaCha8Rng::seed_from_u64(seed)` on stream 1
+    /// (CACLA uses stream 0 of the same seed).
+    rng: ChaCha8Rng,
+    #[serde(skip)]
+    scratch: Scratch,
+}
+
+impl Icac {
+    /// An ICAC agent. `state_dim`: number of leading observation entries that form the SFA
+    /// state (16); `obs_dim`: full observation width (19); `action_dim`: 3.
+    pub fn new(
+        obs_dim: usize,
+        action_dim: usize,
+        state_dim: usize,
+        cacla: &CaclaConfig,
+        itm: &ItmConfig,
+        config: &IcacConfig,
+        seed: u64,
+    ) -> Result<Self, AgentError> {
+        config.validate().map_err(AgentError::InvalidConfig)?;
+        if state_dim == 0 || state_dim > obs_dim {
+            return Err(AgentError::InvalidConfig(format!(
+                "state_dim = {state_dim}: expected an integer in [1, obs_dim = {obs_dim}]"
+            )));
+        }
+        let cacla = Cacla::new(obs_dim, action_dim, cacla, seed)?;
+        let itm = Itm::new(state_dim, itm).map_err(AgentError::InvalidConfig)?;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(1);
+        Ok(Icac {
+            config: config.clone(),
+            state_dim,
+            action_dim,
+            cacla,
+            itm,
+            rng,
+            scratch: Scratch::default(),
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &IcacConfig {
+        &self.config
+    }
+
+    /// The inner CACLA learner.
+    pub fn cacla(&self) -> &Cacla {
+        &self.cacla
+    }
+
+    /// Mutable inner CACLA learner (e.g. to pre-fill its replay buffer).
+    pub fn cacla_mut(&mut self) -> &mut Cacla {
+        &mut self.cacla
+    }
+
+    /// The multi-predictor network.
+    pub fn itm(&self) -> &Itm<NodeModel> {
+        &self.itm
+    }
+
+    /// Forward model of ITM node `id`.
+    pub fn predictor(&self, id: NodeId) -> Option<&Mlp> {
+        self.itm.payload(id).map(|m| &m.predictor)
+    }
+
+    /// Mutable forward model of ITM node `id` (tests, warm starts).
+    pub fn predictor_mut(&mut self, id: NodeId) -> Option<&mut Mlp> {
+        self.itm.payload_mut(id).map(|m| &mut m.predictor)
+    }
+
+    /// Updates the ITM with `x`, creating/spawning node models as needed.
+    fn itm_update(&mut self, x: &[f32]) -> super::itm::ItmStep {
+        let sizes = [
+            self.state_dim + self.action_dim,
+            self.config.predictor_hidden,
+            self.state_dim,
+        ];
+        let (ew, aw) = (self.config.error_window, self.config.average_window);
+        let rng = &mut self.rng;
+        self.itm.update(
+            x,
+            || NodeModel {
+                predictor: Mlp::new(&sizes, rng).expect("sizes validated"),
+                progress: LearningProgress::new(ew, aw),
+            },
+            // new nodes: copy of the winner's predictor, empty error history (module docs)
+            |parent| NodeModel {
+                predictor: parent.predictor.clone(),
+                progress: LearningProgress::new(ew, aw),
+            },
+        )
+    }
+
+    /// Steps 1-3 of the module docs: returns `(prediction error, learning progress)`.
+    fn predictor_step(&mut self, t: &Transition) -> Result<(f32, f32), AgentError> {
+        let sd = self.state_dim;
+        let (s, s_next) = (&t.obs[..sd], &t.next_obs[..sd]);
+        if self.itm.is_empty() {
+            self.itm_update(s); // the first state seeds the map
+        }
+        let (n, _) = self.itm.nearest(s).expect("map not empty");
+        let sc = &mut self.scratch;
+        sc.input.clear();
+        sc.input.extend_from_slice(s);
+        sc.input.extend_from_slice(t.action);
+        let model = self.itm.payload_mut(n).expect("live node");
+        let diverged = || AgentError::NonFinite {
+            network: format!("predictor of node {n}"),
+        };
+        let pred = model.predictor.forward(&sc.input, &mut sc.ws);
+        // error before learning; gradient of 0.5 |pred - s'|^2 is pred - s'
+        sc.d_out.clear();
+        let mut e2 = 0.0;
+        for (p, y) in pred.iter().zip(s_next) {
+            let d = p - y;
+            e2 += d * d;
+            sc.d_out.push(d);
+        }
+        let error = e2.sqrt();
+        if !error.is_finite() {
+            return Err(diverged());
+        }
+        model.predictor.backward(&sc.input, &sc.d_out, &mut sc.ws);
+        model.predictor.sgd(sc.ws.grad(), self.config.predictor_lr);
+        if !model.predictor.is_finite() {
+            return Err(diverged());
+        }
+        let lp = model.progress.push(error);
+        Ok((error, lp))
+    }
+}
+
+impl Agent for Icac {
+    fn act(&mut self, obs: &[f32], action: &mut [f32]) {
+        self.cacla.act(obs, action)
+    }
+
+    fn act_greedy(&mut self, obs: &[f32], action: &mut [f32]) {
+        self.cacla.act_greedy(obs, action)
+    }
+
+    fn learn(&mut self, t: &Transition) -> Result<StepInfo, AgentError> {
+        self.cacla.check_transition(t)?;
+        let (prediction_error, lp) = self.predictor_step(t)?;
+        // Perception error of s_{t+1}: distance to its best-matching node before adaptation.
+        let step = self.itm_update(&t.next_obs[..self.state_dim]);
+        let perception = step.winner_dist;
+        // Intrinsic reward (ICAC, paper Sec. 3): learning progress + perception error.
+        let intrinsic = self.config.w_lp * lp + self.config.w_per * perception;
+        let total = Transition {
+            reward: t.reward + intrinsic,
+            ..*t
+        };
+        let (td_error, actor_updated) = self.cacla.learn_transition(&total)?;
+        Ok(StepInfo {
+            td_error,
+            intrinsic,
+            actor_updated,
+            itm_nodes: self.itm.len(),
+            prediction_error,
+        })
+    }
+
+    fn needs_observation(&self) -> bool {
+        true
+    }
+
+    fn name(&self) -> &'static str {
+        "icac"
+    }
+}

@@ -1,0 +1,547 @@
+//! Small fully connected networks: tanh hidden layers, linear outputs, plain SGD on
+//! `0.5 * |y - target|^2` (or on a caller-given output gradient).
+//!
+//! All parameters live in one flat `Vec<f32>` (`[W0, b0, W1, b1, ...]`, each `W` row-major
+//! `[out x in]`), which makes SGD, NaN checks, copying and checkpointing simple loops.
+//! Forward/backward never allocate once their workspace is sized: single samples use a
+//! [`Workspace`], minibatches a [`BatchWorkspace`]. Minibatches are *feature-major*
+//! (`x[i * batch + b]` is feature `i` of sample `b`), so that the inner loops run over the
+//! batch, contiguously, and auto-vectorise.
+//!
+//! `tanh` is a rational approximation ([`tanh_approx`], max abs error ~1e-7 against
+//! `f32::tanh`) because libm's `tanhf` dominated the batch-1000 critic update.
+
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use super::checkpoint::f32_blob;
+use super::AgentError;
+
+/// A multilayer perceptron with tanh hidden units and linear outputs.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct Mlp {
+    /// Layer widths, input first, output last (at least two entries).
+    sizes: Vec<usize>,
+    /// `[W0, b0, W1, b1, ...]`, `Wl` row-major `[sizes[l+1] x sizes[l]]`.
+    #[serde(with = "f32_blob")]
+    params: Vec<f32>,
+}
+
+/// Buffers for one-sample forward/backward passes of a given [`Mlp`] shape.
+#[derive(Clone, Debug, Default)]
+pub struct Workspace {
+    /// Output of each layer (post-activation; the last is linear).
+    acts: Vec<Vec<f32>>,
+    /// Gradient w.r.t. the pre-activation of each layer.
+    deltas: Vec<Vec<f32>>,
+    /// Gradient w.r.t. the parameters (same layout as [`Mlp::params`]).
+    grad: Vec<f32>,
+    /// Gradient w.r.t. the input.
+    d_input: Vec<f32>,
+}
+
+/// Buffers for minibatch forward/backward passes (feature-major, up to `capacity` samples).
+#[derive(Clone, Debug, Default)]
+pub struct BatchWorkspace {
+    capacity: usize,
+    batch: usize,
+    acts: Vec<Vec<f32>>,
+    deltas: Vec<Vec<f32>>,
+    grad: Vec<f32>,
+}
+
+/// Rational approximation of `tanh` (the Padé-type form used by Eigen's `fast_tanh_float`),
+/// accurate to about 1e-7 absolute in f32; written branch-free so that slice loops vectorise.
+#[inline(always)]
+pub fn tanh_approx(x: f32) -> f32 {
+    const CLAMP: f32 = 7.905_311;
+    const A1: f32 = 4.893_524_6e-3;
+    const A3: f32 = 6.372_619_3e-4;
+    const A5: f32 = 1.485_722_4e-5;
+    const A7: f32 = 5.122_297e-8;
+    const A9: f32 = -8.604_672e-11;
+    const A11: f32 = 2.000_188e-13;
+    const A13: f32 = -2.760_768_5e-16;
+    const B0: f32 = 4.893_525e-3;
+    const B2: f32 = 2.268_434_6e-3;
+    const B4: f32 = 1.185_347e-4;
+    const B6: f32 = 1.198_258_4e-6;
+    let x = x.clamp(-CLAMP, CLAMP);
+    let x2 = x * x;
+    let mut p = A13;
+    p = p * x2 + A11;
+    p = p * x2 + A9;
+    p = p * x2 + A7;
+    p = p * x2 + A5;
+    p = p * x2 + A3;
+    p = p * x2 + A1;
+    let p = p * x;
+    let mut q = B6;
+    q = q * x2 + B4;
+    q = q * x2 + B2;
+    q = q * x2 + B0;
+    p / q
+}
+
+/// `tanh` in place over a slice.
+#[inline]
+fn tanh_slice(v: &mut [f32]) {
+    for x in v.iter_mut() {
+        *x = tanh_approx(*x);
+    }
+}
+
+/// Dot product with 8 independent accumulators (lets the compiler vectorise without
+/// reassociating a single sum; the result is deterministic).
+#[inline]
+pub(crate) fn dot(a: &[f32], b: &[f32]) -> f32 {
+    debug_assert_eq!(a.len(), b.len());
+    let mut acc = [0.0f32; 8];
+    let ca = a.chunks_exact(8);
+    let cb = b.chunks_exact(8);
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for k in 0..8 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let mut tail = 0.0;
+    for (x, y) in ra.iter().zip(rb) {
+        tail += x * y;
+    }
+    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
+}
+
+/// `y += a * x`.
+#[inline]
+fn axpy(a: f32, x: &[f32], y: &mut [f32]) {
+    for (yi, xi) in y.iter_mut().zip(x) {
+        *yi += a * xi;
+    }
+}
+
+/// `p -= lr * g`.
+#[inline]
+fn sgd_slice(p: &mut [f32], g: &[f32], lr: f32) {
+    for (pi, gi) in p.iter_mut().zip(g) {
+        *pi -= lr * gi;
+    }
+}
+
+/// Squared Euclidean distance.
+#[inline]
+pub(crate) fn dist2(a: &[f32], b: &[f32]) -> f32 {
+    debug_assert_eq!(a.len(), b.len());
+    let mut acc = [0.0f32; 8];
+    let ca = a.chunks_exact(8);
+    let cb = b.chunks_exact(8);
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for k in 0..8 {
+            let d = x[k] - y[k];
+            acc[k] += d * d;
+        }
+    }
+    let mut tail = 0.0;
+    for (x, y) in ra.iter().zip(rb) {
+        tail += (x - y) * (x - y);
+    }
+    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
+}
+
+impl Mlp {
+    /// A network with layer widths `sizes` (input, hidden..., output), Xavier/Glorot-uniform
+    /// weights `U(-a, a)`, `a = sqrt(6 / (fan_in + fan_out))` (Glorot & Bengio 2010), zero biases.
+    pub fn new<R: Rng + ?Sized>(sizes: &[usize], rng: &mut R) -> Result<Self, AgentError> {
+        if sizes.len() < 2 || sizes.contains(&0) {
+            return Err(AgentError::InvalidConfig(format!(
+                "MLP layer sizes = {sizes:?}: expected at least two layers, all > 0"
+            )));
+        }
+        let n: usize = sizes.windows(2).map(|w| w[1] * w[0] + w[1]).sum();
+        let mut params = Vec::with_capacity(n);
+        for w in sizes.windows(2) {
+            let (fan_in, fan_out) = (w[0], w[1]);
+            let a = (6.0 / (fan_in + fan_out) as f32).sqrt();
+            for _ in 0..fan_in * fan_out {
+                params.push(rng.random_range(-a..a));
+            }
+            params.extend(std::iter::repeat_n(0.0, fan_out));
+        }
+        Ok(Mlp {
+            sizes: sizes.to_vec(),
+            params,
+        })
+    }
+
+    /// Layer widths (input first).
+    pub fn sizes(&self) -> &[usize] {
+        &self.sizes
+    }
+
+    /// Input width.
+    pub fn input_dim(&self) -> usize {
+        self.sizes[0]
+    }
+
+    /// Output width.
+    pub fn output_dim(&self) -> usize {
+        *self.sizes.last().expect("at least two layers")
+    }
+
+    /// All parameters, `[W0, b0, W1, b1, ...]`, `Wl` row-major `[out x in]`.
+    pub fn params(&self) -> &[f32] {
+        &self.params
+    }
+
+    /// Mutable parameters (same layout as [`Mlp::params`]).
+    pub fn params_mut(&mut self) -> &mut [f32] {
+        &mut self.params
+    }
+
+    /// Whether every parameter is finite.
+    pub fn is_finite(&self) -> bool {
+        self.params.iter().all(|p| p.is_finite())
+    }
+
+    /// Number of weight layers.
+    fn n_layers(&self) -> usize {
+        self.sizes.len() - 1
+    }
+
+    /// Offset of layer `l`'s weights in `params`; its biases follow the weights.
+    fn offset(&self, l: usize) -> usize {
+        self.sizes[..=l]
+            .windows(2)
+            .map(|w| w[1] * w[0] + w[1])
+            .sum()
+    }
+
+    /// Weights and biases of layer `l`.
+    fn layer(&self, l: usize) -> (&[f32], &[f32]) {
+        let (n_in, n_out) = (self.sizes[l], self.sizes[l + 1]);
+        let o = self.offset(l);
+        let (w, rest) = self.params[o..].split_at(n_in * n_out);
+        (w, &rest[..n_out])
+    }
+
+    /// Sizes `ws` for this network (no-op, no allocation, when already sized).
+    fn prepare(&self, ws: &mut Workspace) {
+        let n = self.n_layers();
+        ws.acts.resize_with(n, Vec::new);
+        ws.deltas.resize_with(n, Vec::new);
+        for l in 0..n {
+            ws.acts[l].resize(self.sizes[l + 1], 0.0);
+            ws.deltas[l].resize(self.sizes[l + 1], 0.0);
+        }
+        ws.grad.resize(self.params.len(), 0.0);
+        ws.d_input.resize(self.sizes[0], 0.0);
+    }
+
+    /// Forward pass for one sample; returns the output (stored in `ws`).
+    ///
+    /// # Panics
+    /// If `x.len() != self.input_dim()`.
+    pub fn forward<'w>(&self, x: &[f32], ws: &'w mut Workspace) -> &'w [f32] {
+        assert_eq!(x.len(), self.input_dim(), "MLP input width");
+        self.prepare(ws);
+        let n = self.n_layers();
+        for l in 0..n {
+            let (w, b) = self.layer(l);
+            let n_in = self.sizes[l];
+            let (prev, cur) = ws.acts.split_at_mut(l);
+            let input: &[f32] = if l == 0 { x } else { &prev[l - 1] };
+            let out = &mut cur[0];
+            // z_j = b_j + sum_i W_ji a_i
+            for (j, o) in out.iter_mut().enumerate() {
+                *o = b[j] + dot(&w[j * n_in..(j + 1) * n_in], input);
+            }
+            if l + 1 < n {
+                tanh_slice(out);
+            }
+        }
+        &ws.acts[n - 1]
+    }
+
+    /// Backward pass for the sample last passed to [`Mlp::forward`] with the same `ws` and the
+    /// same input `x`: given `d_out = dL/dy`, fills [`Workspace::grad`] with `dL/dparams` and
+    /// [`Workspace::input_grad`] with `dL/dx`. Does not change the parameters.
+    pub fn backward(&self, x: &[f32], d_out: &[f32], ws: &mut Workspace) {
+        assert_eq!(d_out.len(), self.output_dim(), "MLP output gradient width");
+        let n = self.n_layers();
+        ws.deltas[n - 1].copy_from_slice(d_out); // linear output: dL/dz = dL/dy
+        self.backprop(x, ws);
+    }
+
+    /// Backpropagates the output-layer delta already stored in `ws.deltas[n - 1]`.
+    fn backprop(&self, x: &[f32], ws: &mut Workspace) {
+        let n = self.n_layers();
+        for l in (0..n).rev() {
+            let (n_in, n_out) = (self.sizes[l], self.sizes[l + 1]);
+            let (w, _) = self.layer(l);
+            let o = self.offset(l);
+            let input: &[f32] = if l == 0 { x } else { &ws.acts[l - 1] };
+            let (lower, upper) = ws.deltas.split_at_mut(l);
+            let delta = &upper[0];
+            // dL/dW_ji = delta_j a_i ; dL/db_j = delta_j
+            let (gw, gb) = ws.grad[o..o + n_in * n_out + n_out].split_at_mut(n_in * n_out);
+            for (j, &dj) in delta.iter().enumerate() {
+                for (g, a) in gw[j * n_in..(j + 1) * n_in].iter_mut().zip(input) {
+                    *g = dj * a;
+                }
+                gb[j] = dj;
+            }
+            // dL/da_i = sum_j W_ji delta_j ; through tanh: * (1 - a_i^2)
+            let d_prev: &mut [f32] = if l == 0 {
+                &mut ws.d_input
+            } else {
+                &mut lower[l - 1]
+            };
+            d_prev.fill(0.0);
+            for (j, &dj) in delta.iter().enumerate() {
+                axpy(dj, &w[j * n_in..(j + 1) * n_in], d_prev);
+            }
+            if l > 0 {
+                for (d, a) in d_prev.iter_mut().zip(&ws.acts[l - 1]) {
+                    *d *= 1.0 - a * a;
+                }
+            }
+        }
+    }
+
+    /// Plain SGD: `params -= lr * grad`.
+    pub fn sgd(&mut self, grad: &[f32], lr: f32) {
+        assert_eq!(grad.len(), self.params.len(), "gradient length");
+        sgd_slice(&mut self.params, grad, lr);
+    }
+
+    /// One SGD step on `0.5 * |f(x) - target|^2` for one sample; returns the loss before the
+    /// step. (CACLA's actor update towards the taken action uses this.)
+    pub fn train_towards(&mut self, x: &[f32], target: &[f32], lr: f32, ws: &mut Workspace) -> f32 {
+        assert_eq!(target.len(), self.output_dim(), "MLP target width");
+        self.forward(x, ws);
+        let n = self.n_layers();
+        let mut loss = 0.0;
+        // dL/dy = y - target for L = 0.5 |y - target|^2
+        for ((d, y), t) in ws.deltas[n - 1].iter_mut().zip(&ws.acts[n - 1]).zip(target) {
+            let e = y - t;
+            loss += 0.5 * e * e;
+            *d = e;
+        }
+        self.backprop(x, ws);
+        sgd_slice(&mut self.params, &ws.grad, lr);
+        loss
+    }
+
+    /// Sizes `ws` for `batch` samples (allocation only when the capacity grows).
+    fn prepare_batch(&self, ws: &mut BatchWorkspace, batch: usize) {
+        let n = self.n_layers();
+        ws.capacity = ws.capacity.max(batch);
+        ws.batch = batch;
+        ws.acts.resize_with(n, Vec::new);
+        ws.deltas.resize_with(n, Vec::new);
+        for l in 0..n {
+            ws.acts[l].resize(self.sizes[l + 1] * batch, 0.0);
+            ws.deltas[l].resize(self.sizes[l + 1] * batch, 0.0);
+        }
+        ws.grad.resize(self.params.len(), 0.0);
+    }
+
+    /// Forward pass for a feature-major minibatch `x` (`[input_dim x batch]`); returns the
+    /// feature-major output `[output_dim x batch]` (stored in `ws`).
+    pub fn forward_batch<'w>(
+        &self,
+        x: &[f32],
+        batch: usize,
+        ws: &'w mut BatchWorkspace,
+    ) -> &'w [f32] {
+        assert_eq!(x.len(), self.input_dim() * batch, "MLP batch input size");
+        self.prepare_batch(ws, batch);
+        let n = self.n_layers();
+        for l in 0..n {
+            let (w, b) = self.layer(l);
+            let n_in = self.sizes[l];
+            let (prev, cur) = ws.acts.split_at_mut(l);
+            let input: &[f32] = if l == 0 { x } else { &prev[l - 1] };
+            let out = &mut cur[0];
+            // Z[j, :] = b_j + sum_i W_ji A[i, :], in register-resident chunks of 8 samples
+            for (j, zrow) in out.chunks_exact_mut(batch).enumerate() {
+                let wj = &w[j * n_in..(j + 1) * n_in];
+                let full = batch - batch % 8;
+                for c in (0..full).step_by(8) {
+                    let mut acc = [b[j]; 8];
+                    for (i, &wji) in wj.iter().enumerate() {
+                        let xr = &input[i * batch + c..i * batch + c + 8];
+                        for k in 0..8 {
+                            acc[k] += wji * xr[k];
+                        }
+                    }
+                    zrow[c..c + 8].copy_from_slice(&acc);
+                }
+                zrow[full..].fill(b[j]);
+                for (i, &wji) in wj.iter().enumerate() {
+                    axpy(
+                        wji,
+                        &input[i * batch + full..(i + 1) * batch],
+                        &mut zrow[full..],
+                    );
+                }
+            }
+            if l + 1 < n {
+                tanh_slice(out);
+            }
+        }
+        &ws.acts[n - 1]
+    }
+
+    /// Backward pass for the minibatch last passed to [`Mlp::forward_batch`] (same `x`, same
+    /// `ws`): given feature-major `d_out = dL/dY`, fills [`BatchWorkspace::grad`] with
+    /// `dL/dparams` summed over the batch.
+    pub fn backward_batch(&self, x: &[f32], d_out: &[f32], ws: &mut BatchWorkspace) {
+        let n = self.n_layers();
+        assert_eq!(
+            d_out.len(),
+            self.output_dim() * ws.batch,
+            "MLP batch gradient size"
+        );
+        ws.deltas[n - 1].copy_from_slice(d_out);
+        self.backprop_batch(x, ws);
+    }
+
+    /// Backpropagates the output-layer deltas already stored in `ws.deltas[n - 1]`.
+    fn backprop_batch(&self, x: &[f32], ws: &mut BatchWorkspace) {
+        let batch = ws.batch;
+        let n = self.n_layers();
+        for l in (0..n).rev() {
+            let (n_in, n_out) = (self.sizes[l], self.sizes[l + 1]);
+            let (w, _) = self.layer(l);
+            let o = self.offset(l);
+            let input: &[f32] = if l == 0 { x } else { &ws.acts[l - 1] };
+            let (gw, gb) = ws.grad[o..o + n_in * n_out + n_out].split_at_mut(n_in * n_out);
+            let (lower, upper) = ws.deltas.split_at_mut(l);
+            let delta = &upper[0];
+            // dL/dW_ji = sum_b delta[j, b] a[i, b] ; dL/db_j = sum_b delta[j, b]
+            for (j, drow) in delta.chunks_exact(batch).enumerate() {
+                for (i, arow) in input.chunks_exact(batch).enumerate() {
+                    gw[j * n_in + i] = dot(drow, arow);
+                }
+                gb[j] = drow.iter().sum();
+            }
+            if l > 0 {
+                // dL/dA[i, :] = sum_j W_ji delta[j, :], then * (1 - A^2) (tanh derivative)
+                let d_prev = &mut lower[l - 1];
+                let a_prev = &ws.acts[l - 1];
+                for (i, (prow, arow)) in d_prev
+                    .chunks_exact_mut(batch)
+                    .zip(a_prev.chunks_exact(batch))
+                    .enumerate()
+                {
+                    prow.fill(0.0);
+                    for (j, drow) in delta.chunks_exact(batch).enumerate() {
+                        axpy(w[j * n_in + i], drow, prow);
+                    }
+                    for (d, a) in prow.iter_mut().zip(arow) {
+                        *d *= 1.0 - a * a;
+                    }
+                }
+            }
+        }
+    }
+
+    /// One minibatch SGD step on the batch mean of `0.5 * |f(x_b) - target_b|^2`; `x` and
+    /// `targets` are feature-major. Returns the mean loss before the step.
+    pub fn train_batch_towards(
+        &mut self,
+        x: &[f32],
+        targets: &[f32],
+        batch: usize,
+        lr: f32,
+        ws: &mut BatchWorkspace,
+    ) -> f32 {
+        assert_eq!(
+            targets.len(),
+            self.output_dim() * batch,
+            "MLP batch target size"
+        );
+        self.forward_batch(x, batch, ws);
+        let n = self.n_layers();
+        let inv = 1.0 / batch as f32;
+        let mut loss = 0.0;
+        // dL/dY = (Y - T) / batch, written into the output-layer delta buffer.
+        let (acts, deltas) = (&ws.acts[n - 1], &mut ws.deltas[n - 1]);
+        for ((d, y), t) in deltas.iter_mut().zip(acts).zip(targets) {
+            let e = y - t;
+            loss += 0.5 * e * e;
+            *d = e * inv;
+        }
+        self.backprop_batch(x, ws);
+        sgd_slice(&mut self.params, &ws.grad, lr);
+        loss * inv
+    }
+}
+
+impl Workspace {
+    /// An empty workspace; it sizes itself on first use.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// `dL/dparams` of the last [`Mlp::backward`].
+    pub fn grad(&self) -> &[f32] {
+        &self.grad
+    }
+
+    /// `dL/dx` of the last [`Mlp::backward`].
+    pub fn input_grad(&self) -> &[f32] {
+        &self.d_input
+    }
+
+    /// Output of the last forward pass.
+    pub fn output(&self) -> &[f32] {
+        self.acts.last().map(|v| v.as_slice()).unwrap_or(&[])
+    }
+}
+
+impl BatchWorkspace {
+    /// A workspace preallocated for `net` and up to `capacity` samples.
+    pub fn new(net: &Mlp, capacity: usize) -> Self {
+        let mut ws = Self::default();
+        net.prepare_batch(&mut ws, capacity);
+        ws
+    }
+
+    /// `dL/dparams` (summed over the batch) of the last [`Mlp::backward_batch`].
+    pub fn grad(&self) -> &[f32] {
+        &self.grad
+    }
+
+    /// Feature-major output of the last batch forward pass.
+    pub fn output(&self) -> &[f32] {
+        self.acts.last().map(|v| v.as_slice()).unwrap_or(&[])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tanh_approx_is_accurate() {
+        let mut worst = 0.0f32;
+        for k in -20000..=20000 {
+            let x = k as f32 * 0.001;
+            worst = worst.max((tanh_approx(x) - x.tanh()).abs());
+        }
+        assert!(worst < 5e-7, "max error {worst}");
+        assert_eq!(tanh_approx(100.0), tanh_approx(7.905_311));
+        assert!((tanh_approx(100.0) - 1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn dot_matches_naive() {
+        let a: Vec<f32> = (0..37).map(|i| i as f32 * 0.1).collect();
+        let b: Vec<f32> = (0..37).map(|i| 1.0 - i as f32 * 0.05).collect();
+        let naive: f32 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
+        assert!((dot(&a, &b) - naive).abs() < 1e-4);
+    }
+}

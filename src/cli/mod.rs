@@ -1,0 +1,121 @@
+//! cli: the `sfa-icac` command line. Parses arguments (clap derive; the doc comments are the
+//! help text), turns them into a checked [`Config`], runs one subcommand, and prints a short
+//! summary of what was written where. Long work shows an indicatif progress bar.
+
+mod collect;
+mod render;
+mod train_sfa;
+
+use crate::config::Config;
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::OnceLock;
+
+/// Learn visually guided reaching from raw pixels: hierarchical SFA + ICAC (Hafez et al.).
+#[derive(Debug, Parser)]
+#[command(name = "sfa-icac", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+/// Arguments every subcommand that reads a config shares.
+#[derive(Debug, clap::Args)]
+pub struct ConfigArgs {
+    /// TOML config (default: the built-in paper values, as in configs/paper.toml).
+    #[arg(long, short)]
+    config: Option<PathBuf>,
+    /// Master seed; overrides the config's `seed`. Every random stream derives from it.
+    #[arg(long)]
+    seed: Option<u64>,
+}
+
+impl ConfigArgs {
+    fn load(&self) -> anyhow::Result<Config> {
+        let mut cfg = Config::load(self.config.as_deref())?;
+        if let Some(seed) = self.seed {
+            cfg.seed = seed;
+        }
+        Ok(cfg)
+    }
+
+    fn origin(&self) -> String {
+        self.config
+            .as_ref()
+            .map(|p| p.display().to_string())
+            .unwrap_or_else(|| "(built-in default)".into())
+    }
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Random walk of the arm (paper Sec. 4), rendering every step: frames for train-sfa.
+    Collect(collect::CollectArgs),
+    /// Render one frame of the arm at given joint angles to PNG (plus an 8x upscaled copy).
+    Render(render::RenderArgs),
+    /// Train the hierarchical SFA network (paper Sec. 2) on collected frames.
+    TrainSfa(train_sfa::TrainSfaArgs),
+}
+
+/// Set by Ctrl-C; long loops poll it and close their outputs properly.
+pub fn interrupted() -> &'static AtomicBool {
+    static FLAG: OnceLock<AtomicBool> = OnceLock::new();
+    FLAG.get_or_init(|| AtomicBool::new(false))
+}
+
+fn install_interrupt_handler() {
+    let _ = ctrlc::set_handler(|| {
+        if interrupted().swap(true, Ordering::SeqCst) {
+            // Second Ctrl-C: give up at once.
+            std::process::exit(130);
+        }
+        eprintln!(
+            "\ninterrupt: finishing the current block and closing outputs (Ctrl-C again to abort)"
+        );
+    });
+}
+
+/// Parses the command line and runs it.
+pub fn run() -> anyhow::Result<ExitCode> {
+    // Mesa's device-select layer prints "XDG_RUNTIME_DIR is invalid" on headless machines; it
+    // is noise for an offscreen renderer. Set before any thread exists.
+    if std::env::var_os("NODEVICE_SELECT").is_none() {
+        std::env::set_var("NODEVICE_SELECT", "1");
+    }
+    let cli = Cli::parse();
+    install_interrupt_handler();
+    match cli.command {
+        Command::Collect(args) => collect::run(args),
+        Command::Render(args) => render::run(args),
+        Command::TrainSfa(args) => train_sfa::run(args),
+    }
+}
+
+/// A progress bar on stderr (hidden when stderr is not a terminal).
+pub(crate) fn progress_bar(len: u64, what: &str) -> indicatif::ProgressBar {
+    let pb = indicatif::ProgressBar::new(len);
+    pb.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{prefix:>10} [{elapsed_precise}] {wide_bar} {pos}/{len} {per_sec} eta {eta} {msg}",
+        )
+        .expect("valid template"),
+    );
+    pb.set_prefix(what.to_string());
+    pb
+}
+
+/// Human-readable byte count.
+pub(crate) fn human_bytes(n: u64) -> String {
+    let n = n as f64;
+    if n >= 1e9 {
+        format!("{:.2} GB", n / 1e9)
+    } else if n >= 1e6 {
+        format!("{:.1} MB", n / 1e6)
+    } else if n >= 1e3 {
+        format!("{:.1} kB", n / 1e3)
+    } else {
+        format!("{n} B")
+    }
+}

@@ -1,0 +1,128 @@
+//! collect: the paper's random walk (Sec. 4) that makes the SFA training frames. Each step every
+//! joint moves by a uniform random change of at most `max_delta_deg`, clamped to the joint box;
+//! the settled arm is rendered and both frame and arm state are logged to MCAP.
+//!
+//! Frames are rendered in batches (one atlas per submit, see `render`), so physics, rendering and
+//! logging interleave in blocks of `render.batch` steps.
+
+use crate::config::Config;
+use crate::log::{self, ArmState, LogWriter};
+use crate::provenance::Provenance;
+use crate::render::{arm::arm_boxes, BoxInstance, Renderer};
+use crate::sim::Arm;
+use anyhow::Context;
+use rand::Rng;
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+/// What a finished (or interrupted) collect wrote.
+#[derive(Clone, Debug)]
+pub struct CollectSummary {
+    /// Frames written.
+    pub frames: usize,
+    /// Wall time in seconds.
+    pub seconds: f64,
+    /// Final file size in bytes.
+    pub bytes: u64,
+    /// Whether all requested steps were done.
+    pub complete: bool,
+}
+
+/// Runs the random walk of `cfg.collect.steps` steps from seed `cfg.seed` and writes `out`.
+/// `interrupt` is polled every step: when set, the file is closed properly with the frames so far
+/// and its metadata says `complete = false`.
+pub fn collect(
+    cfg: &Config,
+    out: &Path,
+    renderer: &mut Renderer,
+    command: &str,
+    interrupt: &AtomicBool,
+    progress: &indicatif::ProgressBar,
+) -> anyhow::Result<CollectSummary> {
+    let steps = cfg.collect.steps;
+    let (w, h) = (cfg.render.width, cfg.render.height);
+    let frame_len = (w * h) as usize;
+    let batch = cfg.render.batch.max(1) as usize;
+    let provenance = Provenance {
+        kind: "frames".into(),
+        seed: cfg.seed,
+        config_toml: cfg.to_toml(),
+        config_hash: cfg.hash(),
+        command: command.to_string(),
+    };
+    let mut arm = Arm::new(&cfg.arm, &cfg.sim)?;
+    let mut writer = LogWriter::create(out, provenance)?;
+    writer.add_channel(
+        log::TOPIC_IMAGE,
+        "foxglove.RawImage",
+        log::messages::RAW_IMAGE_SCHEMA,
+    )?;
+    writer.add_channel(
+        log::TOPIC_ARM,
+        "sfa_icac.ArmState",
+        log::messages::ARM_STATE_SCHEMA,
+    )?;
+    let mut rng = crate::seed::rng(cfg.seed, "collect/walk");
+    let max_delta = cfg.collect.max_delta_deg.to_radians();
+    let mut states: Vec<ArmState> = Vec::with_capacity(batch);
+    let mut boxes: Vec<[BoxInstance; 4]> = Vec::with_capacity(batch);
+    let mut pixels = vec![0u8; batch * frame_len];
+    let start = Instant::now();
+    let mut done = 0usize;
+    let mut complete = true;
+    progress.set_length(steps as u64);
+    for step in 0..steps {
+        if interrupt.load(Ordering::SeqCst) {
+            complete = false;
+            break;
+        }
+        if step > 0 {
+            let delta = [0; 3].map(|_| rng.random_range(-max_delta..=max_delta));
+            arm.step(delta).context("physics step")?;
+        }
+        let q = arm.joints();
+        states.push(ArmState {
+            step: step as u64,
+            time: arm.time(),
+            joints: q,
+            target: arm.target(),
+            tip: arm.tip(),
+        });
+        boxes.push(arm_boxes(&cfg.arm, q));
+        if states.len() == batch || step + 1 == steps {
+            let frames: Vec<&[BoxInstance]> = boxes.iter().map(|b| &b[..]).collect();
+            let px = &mut pixels[..frames.len() * frame_len];
+            renderer.render_batch(&frames, px)?;
+            for (k, s) in states.iter().enumerate() {
+                let t = (s.time * 1e9).round() as u64;
+                writer.write_image(
+                    log::TOPIC_IMAGE,
+                    t,
+                    w,
+                    h,
+                    &px[k * frame_len..(k + 1) * frame_len],
+                )?;
+                writer.write_json(log::TOPIC_ARM, t, s)?;
+            }
+            done += states.len();
+            progress.set_position(done as u64);
+            states.clear();
+            boxes.clear();
+        }
+    }
+    let mut extra = BTreeMap::new();
+    extra.insert("steps_requested".into(), steps.to_string());
+    extra.insert("frames".into(), done.to_string());
+    extra.insert("width".into(), w.to_string());
+    extra.insert("height".into(), h.to_string());
+    extra.insert("adapter".into(), renderer.adapter_summary());
+    let bytes = writer.finish(complete, extra)?;
+    Ok(CollectSummary {
+        frames: done,
+        seconds: start.elapsed().as_secs_f64(),
+        bytes,
+        complete,
+    })
+}

@@ -1,0 +1,219 @@
+//! config: the one TOML file that sets every value of a run.
+//!
+//! `configs/paper.toml` holds the paper's values (each commented with its section) and our choices
+//! where the paper is silent (each commented with why); [`Config::default`] equals it, so every
+//! subcommand runs without `--config`. Reading is unchecked -> checked: [`Config::load`] parses
+//! (unknown keys are errors), then [`Config::validate`] checks every range once, before any work,
+//! and names the file, the key and the accepted range.
+
+use crate::sim::{ArmGeometry, SimConfig};
+use crate::task::TaskConfig;
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+use std::path::{Path, PathBuf};
+
+/// Errors reading or checking a config.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read config {path}: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML for a config (syntax, unknown key, wrong type).
+    #[error("config {path}: {message}")]
+    Parse {
+        /// The file.
+        path: String,
+        /// The parser's message (names the key and line).
+        message: String,
+    },
+    /// A value is outside its accepted range.
+    #[error("config {path}: [{section}] {message}")]
+    Invalid {
+        /// The file, or "(built-in default)".
+        path: String,
+        /// The TOML section.
+        section: &'static str,
+        /// Names the key, its value and the accepted range.
+        message: String,
+    },
+}
+
+/// The random walk that produces the SFA training frames (paper Sec. 4).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct CollectConfig {
+    /// Steps of the walk. 50,000 (paper Sec. 2 and 4: "50K time points").
+    pub steps: usize,
+    /// Each step every joint moves by a uniform random change of at most this many degrees.
+    /// 1.0 (paper Sec. 4: "max of 1 degree per joint").
+    pub max_delta_deg: f32,
+    /// Steps of the held-out walk `reproduce` collects (another seed) to check the features.
+    /// 10,000: enough for stable slowness and readout figures, a fifth of the training cost.
+    pub heldout_steps: usize,
+}
+
+impl Default for CollectConfig {
+    fn default() -> Self {
+        Self {
+            steps: 50_000,
+            max_delta_deg: 1.0,
+            heldout_steps: 10_000,
+        }
+    }
+}
+
+impl CollectConfig {
+    /// Checks every value is in its accepted range.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(1..=10_000_000).contains(&self.steps) {
+            return Err(format!(
+                "steps = {}: expected an integer in [1, 10000000]",
+                self.steps
+            ));
+        }
+        if !(self.max_delta_deg > 0.0 && self.max_delta_deg <= 10.0) {
+            return Err(format!(
+                "max_delta_deg = {}: expected degrees in (0, 10]",
+                self.max_delta_deg
+            ));
+        }
+        if !(1..=10_000_000).contains(&self.heldout_steps) {
+            return Err(format!(
+                "heldout_steps = {}: expected an integer in [1, 10000000]",
+                self.heldout_steps
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Every value of a run.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// Master seed: every random stream is derived from it by name (see [`crate::seed`]).
+    /// 0 by default; `--seed` overrides it.
+    pub seed: u64,
+    /// Arm dimensions.
+    pub arm: ArmGeometry,
+    /// Physics.
+    pub sim: SimConfig,
+    /// The reaching task.
+    pub task: TaskConfig,
+    /// The random walk of `collect`.
+    pub collect: CollectConfig,
+    /// The offscreen camera.
+    pub render: crate::render::RenderConfig,
+    /// The hierarchical SFA network (paper Sec. 2).
+    pub sfa: crate::sfa::SfaConfig,
+}
+
+impl Config {
+    /// Reads `path`, or returns the built-in default (the paper's values) when `None`.
+    /// The result is validated.
+    pub fn load(path: Option<&Path>) -> Result<Config, ConfigError> {
+        let Some(path) = path else {
+            let cfg = Config::default();
+            cfg.validate("(built-in default)")?;
+            return Ok(cfg);
+        };
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_toml(&text, &path.display().to_string())
+    }
+
+    /// Parses and validates TOML text; `origin` names it in errors.
+    pub fn from_toml(text: &str, origin: &str) -> Result<Config, ConfigError> {
+        let cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: origin.to_string(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        cfg.validate(origin)?;
+        Ok(cfg)
+    }
+
+    /// Checks every section; `origin` names the file in the error.
+    pub fn validate(&self, origin: &str) -> Result<(), ConfigError> {
+        let wrap = |section: &'static str, r: Result<(), String>| {
+            r.map_err(|message| ConfigError::Invalid {
+                path: origin.to_string(),
+                section,
+                message,
+            })
+        };
+        wrap("arm", self.arm.validate())?;
+        wrap("sim", self.sim.validate())?;
+        wrap("task", self.task.validate())?;
+        wrap("collect", self.collect.validate())?;
+        wrap("render", self.render.validate())?;
+        wrap("sfa", self.sfa.validate())?;
+        if (self.sfa.input_width, self.sfa.input_height)
+            != (self.render.width as usize, self.render.height as usize)
+        {
+            return Err(ConfigError::Invalid {
+                path: origin.to_string(),
+                section: "sfa",
+                message: format!(
+                    "input_width x input_height = {}x{}: expected the rendered frame size [render] width x height = {}x{}",
+                    self.sfa.input_width, self.sfa.input_height, self.render.width, self.render.height
+                ),
+            });
+        }
+        Ok(())
+    }
+
+    /// The effective config as TOML (what outputs record).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a config always serialises")
+    }
+
+    /// SHA-256 of the effective config's TOML, hex, first 16 characters.
+    pub fn hash(&self) -> String {
+        hash_str(&self.to_toml())
+    }
+}
+
+/// SHA-256 of a string, hex, first 16 characters.
+pub fn hash_str(s: &str) -> String {
+    let d = Sha256::digest(s.as_bytes());
+    d.iter().take(8).map(|b| format!("{b:02x}")).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_roundtrips_through_toml() {
+        let c = Config::default();
+        let back = Config::from_toml(&c.to_toml(), "x").unwrap();
+        assert_eq!(c, back);
+    }
+
+    #[test]
+    fn unknown_key_names_file_and_key() {
+        let e = Config::from_toml("[task]\ngoal_radiu = 0.1\n", "my.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("my.toml") && e.contains("goal_radiu"), "{e}");
+    }
+
+    #[test]
+    fn out_of_range_names_section_key_and_range() {
+        let e = Config::from_toml("[task]\ngoal_radius = -1.0\n", "my.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("my.toml") && e.contains("[task]") && e.contains("goal_radius"),
+            "{e}"
+        );
+        assert!(e.contains("expected"), "{e}");
+    }
+}

@@ -1,0 +1,467 @@
+//! log: MCAP files, the one output format of every run (frames from `collect`, episode logs from
+//! `train-agent`). Owns the writer (temporary name, metadata record with provenance, renamed when
+//! finished), the message types and their JSON schemas (`foxglove.RawImage` for frames, so the
+//! files open in Foxglove), and the readers with clear errors for truncated or foreign files.
+
+pub mod messages;
+
+pub use messages::{ArmState, EpisodeRecord, RawImage, StepRecord, Timestamp};
+
+use crate::provenance::{self, Provenance};
+use base64::Engine;
+use std::borrow::Cow;
+use std::collections::{BTreeMap, HashMap};
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+/// The name of the metadata record every output carries.
+pub const METADATA_NAME: &str = "sfa-icac";
+
+/// Errors writing or reading MCAP logs.
+#[derive(Debug, thiserror::Error)]
+pub enum LogError {
+    /// The output could not be created.
+    #[error("cannot create {path}: {source}")]
+    Create {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The file could not be read.
+    #[error("cannot read {path}: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The MCAP library failed while writing.
+    #[error("writing {path}: {source}")]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: mcap::McapError,
+    },
+    /// The file is not an MCAP file or is cut short.
+    #[error("{path} is not a complete MCAP file ({why}); was the run killed before it finished?")]
+    Truncated {
+        /// The file.
+        path: PathBuf,
+        /// What is missing.
+        why: String,
+    },
+    /// The file is MCAP but does not hold what was expected.
+    #[error("{path}: {message}")]
+    Content {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong, and what was expected.
+        message: String,
+    },
+}
+
+/// Writes one MCAP file under a temporary name and renames it when finished.
+pub struct LogWriter {
+    writer: mcap::Writer<BufWriter<File>>,
+    tmp: PathBuf,
+    path: PathBuf,
+    channels: HashMap<&'static str, u16>,
+    sequence: u32,
+    provenance: Provenance,
+    json: Vec<u8>,
+    b64: String,
+}
+
+impl LogWriter {
+    /// Creates the parent directory if needed and opens the temporary file.
+    pub fn create(path: &Path, provenance: Provenance) -> Result<Self, LogError> {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|source| LogError::Create {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        }
+        if path.is_dir() {
+            return Err(LogError::Create {
+                path: path.to_path_buf(),
+                source: std::io::Error::other("it is a directory; expected a file name"),
+            });
+        }
+        let tmp = provenance::temp_path(path);
+        let file = File::create(&tmp).map_err(|source| LogError::Create {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .chunk_size(Some(1 << 20))
+            .library(format!("sfa-icac {}", provenance::CRATE_VERSION))
+            .create(BufWriter::new(file))
+            .map_err(|source| LogError::Write {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        Ok(Self {
+            writer,
+            tmp,
+            path: path.to_path_buf(),
+            channels: HashMap::new(),
+            sequence: 0,
+            provenance,
+            json: Vec::with_capacity(8192),
+            b64: String::with_capacity(8192),
+        })
+    }
+
+    fn werr(&self, source: mcap::McapError) -> LogError {
+        LogError::Write {
+            path: self.path.clone(),
+            source,
+        }
+    }
+
+    /// Registers a JSON-encoded topic with a JSON schema.
+    pub fn add_channel(
+        &mut self,
+        topic: &'static str,
+        schema_name: &str,
+        schema: &str,
+    ) -> Result<(), LogError> {
+        let sid = self
+            .writer
+            .add_schema(schema_name, "jsonschema", schema.as_bytes())
+            .map_err(|e| self.werr(e))?;
+        let cid = self
+            .writer
+            .add_channel(sid, topic, "json", &BTreeMap::new())
+            .map_err(|e| self.werr(e))?;
+        self.channels.insert(topic, cid);
+        Ok(())
+    }
+
+    /// Writes one already-encoded message.
+    pub fn write_raw(
+        &mut self,
+        topic: &str,
+        log_time_ns: u64,
+        data: &[u8],
+    ) -> Result<(), LogError> {
+        let Some(&channel_id) = self.channels.get(topic) else {
+            return Err(LogError::Content {
+                path: self.path.clone(),
+                message: format!("topic {topic} was never registered"),
+            });
+        };
+        self.sequence = self.sequence.wrapping_add(1);
+        let header = mcap::records::MessageHeader {
+            channel_id,
+            sequence: self.sequence,
+            log_time: log_time_ns,
+            publish_time: log_time_ns,
+        };
+        self.writer
+            .write_to_known_channel(&header, data)
+            .map_err(|e| self.werr(e))
+    }
+
+    /// Serialises `msg` as JSON and writes it.
+    pub fn write_json<T: serde::Serialize>(
+        &mut self,
+        topic: &str,
+        log_time_ns: u64,
+        msg: &T,
+    ) -> Result<(), LogError> {
+        let mut buf = std::mem::take(&mut self.json);
+        buf.clear();
+        serde_json::to_writer(&mut buf, msg).expect("messages always serialise");
+        let r = self.write_raw(topic, log_time_ns, &buf);
+        self.json = buf;
+        r
+    }
+
+    /// Writes a mono8 frame as `foxglove.RawImage` on `topic`.
+    pub fn write_image(
+        &mut self,
+        topic: &str,
+        log_time_ns: u64,
+        width: u32,
+        height: u32,
+        pixels: &[u8],
+    ) -> Result<(), LogError> {
+        let mut b64 = std::mem::take(&mut self.b64);
+        b64.clear();
+        base64::engine::general_purpose::STANDARD.encode_string(pixels, &mut b64);
+        let msg = RawImage {
+            timestamp: Timestamp::from_nanos(log_time_ns),
+            frame_id: Cow::Borrowed("camera"),
+            width,
+            height,
+            encoding: Cow::Borrowed("mono8"),
+            step: width,
+            data: Cow::Borrowed(&b64),
+        };
+        let r = self.write_json(topic, log_time_ns, &msg);
+        self.b64 = b64;
+        r
+    }
+
+    /// Writes the metadata record (provenance, `complete`, and `extra`), the summary and the
+    /// index, and renames the file onto its final name. Returns the final size in bytes.
+    pub fn finish(
+        mut self,
+        complete: bool,
+        extra: BTreeMap<String, String>,
+    ) -> Result<u64, LogError> {
+        let mut meta = self.provenance.to_map();
+        meta.insert("complete".into(), complete.to_string());
+        meta.extend(extra);
+        let record = mcap::records::Metadata {
+            name: METADATA_NAME.into(),
+            metadata: meta,
+        };
+        self.writer
+            .write_metadata(&record)
+            .map_err(|e| self.werr(e))?;
+        self.writer.finish().map_err(|e| self.werr(e))?;
+        let path = self.path.clone();
+        let tmp = self.tmp.clone();
+        drop(self.writer.into_inner());
+        provenance::commit(&tmp, &path).map_err(|source| LogError::Create {
+            path: path.clone(),
+            source,
+        })?;
+        Ok(std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0))
+    }
+}
+
+/// An MCAP file read fully into memory and checked to be complete.
+pub struct LogFile {
+    /// Where it was read from.
+    pub path: PathBuf,
+    bytes: Vec<u8>,
+    summary: mcap::read::Summary,
+}
+
+impl LogFile {
+    /// Reads and checks `path`: MCAP magic at both ends and a summary section.
+    pub fn open(path: &Path) -> Result<Self, LogError> {
+        let bytes = std::fs::read(path).map_err(|source| LogError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        const MAGIC: &[u8] = b"\x89MCAP0\r\n";
+        if !bytes.starts_with(MAGIC) {
+            return Err(LogError::Content {
+                path: path.to_path_buf(),
+                message: "not an MCAP file (no MCAP magic at the start)".into(),
+            });
+        }
+        if !bytes.ends_with(MAGIC) {
+            return Err(LogError::Truncated {
+                path: path.to_path_buf(),
+                why: "no MCAP magic at the end".into(),
+            });
+        }
+        let summary = mcap::read::Summary::read(&bytes)
+            .map_err(|e| LogError::Truncated {
+                path: path.to_path_buf(),
+                why: e.to_string(),
+            })?
+            .ok_or_else(|| LogError::Truncated {
+                path: path.to_path_buf(),
+                why: "no summary section".into(),
+            })?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            bytes,
+            summary,
+        })
+    }
+
+    /// The `sfa-icac` metadata record (provenance and `complete`).
+    pub fn metadata(&self) -> Result<BTreeMap<String, String>, LogError> {
+        for idx in &self.summary.metadata_indexes {
+            if idx.name == METADATA_NAME {
+                let m = mcap::read::metadata(&self.bytes, idx).map_err(|e| LogError::Content {
+                    path: self.path.clone(),
+                    message: format!("unreadable metadata record: {e}"),
+                })?;
+                return Ok(m.metadata);
+            }
+        }
+        Err(LogError::Content {
+            path: self.path.clone(),
+            message: format!("no `{METADATA_NAME}` metadata record: not written by sfa-icac"),
+        })
+    }
+
+    /// Number of messages on `topic` according to the summary statistics.
+    pub fn message_count(&self, topic: &str) -> u64 {
+        let Some(stats) = &self.summary.stats else {
+            return 0;
+        };
+        self.summary
+            .channels
+            .iter()
+            .filter(|(_, c)| c.topic == topic)
+            .map(|(id, _)| stats.channel_message_counts.get(id).copied().unwrap_or(0))
+            .sum()
+    }
+
+    /// Calls `f(topic, log_time, data)` for every message in log-time order of writing.
+    pub fn for_each_message(
+        &self,
+        mut f: impl FnMut(&str, u64, &[u8]) -> Result<(), LogError>,
+    ) -> Result<(), LogError> {
+        let stream = mcap::MessageStream::new(&self.bytes).map_err(|e| LogError::Truncated {
+            path: self.path.clone(),
+            why: e.to_string(),
+        })?;
+        for msg in stream {
+            let msg = msg.map_err(|e| LogError::Truncated {
+                path: self.path.clone(),
+                why: e.to_string(),
+            })?;
+            f(&msg.channel.topic, msg.log_time, &msg.data)?;
+        }
+        Ok(())
+    }
+}
+
+/// The frames of a `collect` run.
+pub struct FrameLog {
+    /// Frame width in pixels.
+    pub width: usize,
+    /// Frame height in pixels.
+    pub height: usize,
+    /// All frames, row-major mono8, one after another.
+    pub pixels: Vec<u8>,
+    /// The arm state of every frame.
+    pub states: Vec<ArmState>,
+    /// The file's metadata record.
+    pub metadata: BTreeMap<String, String>,
+}
+
+impl FrameLog {
+    /// Number of frames.
+    pub fn len(&self) -> usize {
+        self.states.len()
+    }
+
+    /// Whether there are no frames.
+    pub fn is_empty(&self) -> bool {
+        self.states.is_empty()
+    }
+
+    /// Whether the run that wrote it finished (not interrupted).
+    pub fn complete(&self) -> bool {
+        self.metadata
+            .get("complete")
+            .map(|s| s == "true")
+            .unwrap_or(false)
+    }
+}
+
+/// Topic of camera frames.
+pub const TOPIC_IMAGE: &str = "/camera/image";
+/// Topic of arm states.
+pub const TOPIC_ARM: &str = "/arm/state";
+
+/// Reads every frame and arm state of a `collect` file; checks sizes and encoding.
+pub fn read_frames(path: &Path) -> Result<FrameLog, LogError> {
+    let file = LogFile::open(path)?;
+    let metadata = file.metadata()?;
+    if metadata.get("kind").map(String::as_str) != Some("frames") {
+        return Err(LogError::Content {
+            path: path.to_path_buf(),
+            message: format!(
+                "metadata kind is {:?}: expected \"frames\" (a file written by `sfa-icac collect`)",
+                metadata.get("kind")
+            ),
+        });
+    }
+    let n = file.message_count(TOPIC_IMAGE) as usize;
+    let mut pixels = Vec::new();
+    let mut states = Vec::with_capacity(n);
+    let mut size: Option<(usize, usize)> = None;
+    let mut index = 0usize;
+    file.for_each_message(|topic, _, data| {
+        let bad = |message: String| LogError::Content {
+            path: path.to_path_buf(),
+            message,
+        };
+        match topic {
+            TOPIC_IMAGE => {
+                let img: RawImage = serde_json::from_slice(data).map_err(|e| {
+                    bad(format!(
+                        "frame {index} on {TOPIC_IMAGE} is not a RawImage: {e}"
+                    ))
+                })?;
+                if img.encoding != "mono8" {
+                    return Err(bad(format!(
+                        "frame {index} has encoding {}: expected mono8",
+                        img.encoding
+                    )));
+                }
+                let (w, h) = (img.width as usize, img.height as usize);
+                match size {
+                    None => {
+                        size = Some((w, h));
+                        pixels.reserve(n * w * h);
+                    }
+                    Some(s) if s != (w, h) => {
+                        return Err(bad(format!(
+                            "frame {index} is {w}x{h} but earlier frames are {}x{}",
+                            s.0, s.1
+                        )))
+                    }
+                    _ => {}
+                }
+                let before = pixels.len();
+                base64::engine::general_purpose::STANDARD
+                    .decode_vec(img.data.as_bytes(), &mut pixels)
+                    .map_err(|e| bad(format!("frame {index}: bad base64 data: {e}")))?;
+                if pixels.len() - before != w * h {
+                    return Err(bad(format!(
+                        "frame {index} holds {} bytes: expected {w}x{h} = {}",
+                        pixels.len() - before,
+                        w * h
+                    )));
+                }
+                index += 1;
+            }
+            TOPIC_ARM => {
+                let s: ArmState = serde_json::from_slice(data)
+                    .map_err(|e| bad(format!("message on {TOPIC_ARM} is not an arm state: {e}")))?;
+                states.push(s);
+            }
+            _ => {}
+        }
+        Ok(())
+    })?;
+    let Some((width, height)) = size else {
+        return Err(LogError::Content {
+            path: path.to_path_buf(),
+            message: "holds no frames".into(),
+        });
+    };
+    if states.len() != index {
+        return Err(LogError::Content {
+            path: path.to_path_buf(),
+            message: format!(
+                "{index} frames but {} arm states: expected one each",
+                states.len()
+            ),
+        });
+    }
+    Ok(FrameLog {
+        width,
+        height,
+        pixels,
+        states,
+        metadata,
+    })
+}

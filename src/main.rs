@@ -1,0 +1,13 @@
+//! The `sfa-icac` binary: a thin wrapper around [`sfa_icac::cli::run`].
+
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    match sfa_icac::cli::run() {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

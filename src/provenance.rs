@@ -1,0 +1,61 @@
+//! provenance: what every output records about how it was made (seed, config, crate version,
+//! git revision, command line), and the atomic write helpers (temporary name, then rename).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Version of this crate.
+pub const CRATE_VERSION: &str = env!("CARGO_PKG_VERSION");
+
+/// Git revision the binary was built from (`-dirty` when the tree had uncommitted changes).
+pub const GIT_REVISION: &str = env!("SFA_ICAC_GIT_REV");
+
+/// How an output was made.
+#[derive(Clone, Debug)]
+pub struct Provenance {
+    /// What kind of output ("frames", "agent", ...).
+    pub kind: String,
+    /// Master seed of the run.
+    pub seed: u64,
+    /// The full effective config as TOML.
+    pub config_toml: String,
+    /// Hash of the effective config (see [`crate::config::Config::hash`]).
+    pub config_hash: String,
+    /// The command line.
+    pub command: String,
+}
+
+impl Provenance {
+    /// The key/value pairs recorded in an output's metadata.
+    pub fn to_map(&self) -> BTreeMap<String, String> {
+        let mut m = BTreeMap::new();
+        m.insert("kind".into(), self.kind.clone());
+        m.insert("seed".into(), self.seed.to_string());
+        m.insert("config".into(), self.config_toml.clone());
+        m.insert("config_hash".into(), self.config_hash.clone());
+        m.insert("crate_version".into(), CRATE_VERSION.into());
+        m.insert("git_revision".into(), GIT_REVISION.into());
+        m.insert("command".into(), self.command.clone());
+        m
+    }
+}
+
+/// The command line of this process, for the record.
+pub fn command_line() -> String {
+    std::env::args().collect::<Vec<_>>().join(" ")
+}
+
+/// The temporary name an output is written under before it is renamed to `path`:
+/// a hidden sibling, so a reader globbing `*.mcap` never picks up a half-written file.
+pub fn temp_path(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    path.with_file_name(format!(".{name}.partial"))
+}
+
+/// Renames the finished temporary file onto its final name.
+pub fn commit(tmp: &Path, path: &Path) -> std::io::Result<()> {
+    std::fs::rename(tmp, path)
+}

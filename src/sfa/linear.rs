@@ -1,0 +1,484 @@
+//! Linear SFA (paper Eqs. 1-4): streaming moment accumulation ([`Moments`]) and the
+//! generalized symmetric eigenproblem solved by whitening ([`solve_linear_sfa`]), producing a
+//! [`LinearSfa`] projection `y = W x + b`.
+
+use nalgebra::{DMatrix, DVector, RealField, SymmetricEigen};
+use serde::{Deserialize, Serialize};
+
+/// Streaming first and second moments of a signal and second moment of its time derivative.
+///
+/// Samples arrive in blocks (one sample per column, f32). Each block is centered on its own
+/// mean, its scatter matrix is computed with an f32 GEMM and merged in f64 with Chan et al.'s
+/// parallel update, so large means never cancel catastrophically. Only the upper triangles of
+/// the f64 matrices are filled until [`Moments::finish`].
+#[derive(Clone, Debug)]
+pub struct Moments {
+    dim: usize,
+    n: u64,
+    mean: DVector<f64>,
+    m2: DMatrix<f64>,
+    n_diff: u64,
+    sdd: DMatrix<f64>,
+}
+
+/// Rows per block of the upper-triangular GEMM (see [`syrk_upper_add`]).
+const SYRK_BLOCK: usize = 128;
+
+/// `out += a a^T` (upper triangle only, in f64) for the first `ncols` columns of `a`
+/// (`d x ncols`, f32 or f64). Splits the rows into blocks and multiplies only block pairs `i <= j`,
+/// saving ~40% of the flops of a full GEMM for d = 560.
+fn syrk_upper_add<T: RealField + Copy + Into<f64>>(
+    a: &DMatrix<T>,
+    ncols: usize,
+    out: &mut DMatrix<f64>,
+) {
+    let d = a.nrows();
+    if ncols == 0 || d == 0 {
+        return;
+    }
+    let av = a.columns(0, ncols);
+    let at: DMatrix<T> = av.transpose(); // ncols x d
+    let nb = d.div_ceil(SYRK_BLOCK);
+    let bs = d.div_ceil(nb);
+    let mut tmp = DMatrix::<T>::zeros(bs, bs);
+    for bi in 0..nb {
+        let i0 = bi * bs;
+        let hi = bs.min(d - i0);
+        for bj in bi..nb {
+            let j0 = bj * bs;
+            let wj = bs.min(d - j0);
+            let mut t = tmp.view_mut((0, 0), (hi, wj));
+            t.gemm(T::one(), &av.rows(i0, hi), &at.columns(j0, wj), T::zero());
+            for c in 0..wj {
+                for r in 0..hi {
+                    out[(i0 + r, j0 + c)] += t[(r, c)].into();
+                }
+            }
+        }
+    }
+}
+
+impl Moments {
+    /// Empty accumulator for `dim`-dimensional samples.
+    pub fn new(dim: usize) -> Self {
+        Self {
+            dim,
+            n: 0,
+            mean: DVector::zeros(dim),
+            m2: DMatrix::zeros(dim, dim),
+            n_diff: 0,
+            sdd: DMatrix::zeros(dim, dim),
+        }
+    }
+
+    /// Dimension of the samples.
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
+    /// Number of samples accumulated.
+    pub fn count(&self) -> u64 {
+        self.n
+    }
+
+    /// Number of time-derivative pairs accumulated.
+    pub fn diff_count(&self) -> u64 {
+        self.n_diff
+    }
+
+    /// Bytes of heap held by an accumulator of dimension `dim`.
+    pub fn bytes_for(dim: usize) -> usize {
+        2 * dim * dim * 8 + dim * 8
+    }
+
+    /// Adds a block: columns `0..cov_cols` of `x` are samples; for every `t` in `pairs`, the
+    /// difference `x[:, t+1] - x[:, t]` is a time-derivative sample (paper Eq. 1). The caller
+    /// lists only pairs inside one sequence, so the derivative never crosses a boundary.
+    /// f32 blocks use the fast f32 GEMM (the network's choice); f64 blocks give moments exact
+    /// to f64 rounding.
+    pub fn add_block<T: RealField + Copy + Into<f64>>(
+        &mut self,
+        x: &DMatrix<T>,
+        cov_cols: usize,
+        pairs: &[usize],
+    ) {
+        let d = self.dim;
+        assert_eq!(x.nrows(), d, "Moments::add_block: wrong sample dimension");
+        if cov_cols > 0 {
+            // block mean (f64) and centered copy (f32)
+            let mut bmean = DVector::<f64>::zeros(d);
+            for c in 0..cov_cols {
+                for (m, &v) in bmean.iter_mut().zip(x.column(c).iter()) {
+                    *m += v.into();
+                }
+            }
+            bmean /= cov_cols as f64;
+            let mut xc = DMatrix::<T>::zeros(d, cov_cols);
+            for c in 0..cov_cols {
+                for r in 0..d {
+                    xc[(r, c)] = nalgebra::convert(x[(r, c)].into() - bmean[r]);
+                }
+            }
+            let mut bm2 = DMatrix::<f64>::zeros(d, d);
+            syrk_upper_add(&xc, cov_cols, &mut bm2);
+            // Chan et al. merge: M2 = M2a + M2b + delta delta^T na nb / n
+            let na = self.n as f64;
+            let nb = cov_cols as f64;
+            let n = na + nb;
+            let delta = &bmean - &self.mean;
+            let f = na * nb / n;
+            for c in 0..d {
+                for r in 0..=c {
+                    self.m2[(r, c)] += bm2[(r, c)] + f * delta[r] * delta[c];
+                }
+            }
+            self.mean += delta * (nb / n);
+            self.n += cov_cols as u64;
+        }
+        if !pairs.is_empty() {
+            let mut dx = DMatrix::<T>::zeros(d, pairs.len());
+            for (k, &t) in pairs.iter().enumerate() {
+                let a = x.column(t);
+                let b = x.column(t + 1);
+                for r in 0..d {
+                    dx[(r, k)] = b[r] - a[r];
+                }
+            }
+            syrk_upper_add(&dx, pairs.len(), &mut self.sdd);
+            self.n_diff += pairs.len() as u64;
+        }
+    }
+
+    /// Merges another accumulator (same dimension) into this one.
+    pub fn merge(&mut self, o: &Moments) {
+        assert_eq!(self.dim, o.dim);
+        if o.n > 0 {
+            let na = self.n as f64;
+            let nb = o.n as f64;
+            let n = na + nb;
+            let delta = &o.mean - &self.mean;
+            let f = na * nb / n;
+            for c in 0..self.dim {
+                for r in 0..=c {
+                    self.m2[(r, c)] += o.m2[(r, c)] + f * delta[r] * delta[c];
+                }
+            }
+            self.mean += delta * (nb / n);
+            self.n += o.n;
+        }
+        self.sdd += &o.sdd;
+        self.n_diff += o.n_diff;
+    }
+
+    /// Mean, covariance `C = <(x - mean)(x - mean)^T>` and derivative moment
+    /// `<xdot xdot^T>`, both full symmetric.
+    pub fn finish(&self) -> (DVector<f64>, DMatrix<f64>, DMatrix<f64>) {
+        let d = self.dim;
+        let mut c = self.m2.clone() / (self.n.max(1) as f64);
+        let mut s = self.sdd.clone() / (self.n_diff.max(1) as f64);
+        for j in 0..d {
+            for i in 0..j {
+                c[(j, i)] = c[(i, j)];
+                s[(j, i)] = s[(i, j)];
+            }
+        }
+        (self.mean.clone(), c, s)
+    }
+}
+
+/// A trained linear SFA: `y = W x + b` with `W` (`out_dim x in_dim`) and `b = -W mean`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LinearSfa {
+    /// Projection, one output per row.
+    pub w: DMatrix<f32>,
+    /// Bias `-W mean` (removes the training mean, Eq. 2).
+    pub b: DVector<f32>,
+}
+
+impl LinearSfa {
+    /// Input dimension.
+    pub fn in_dim(&self) -> usize {
+        self.w.ncols()
+    }
+    /// Output dimension.
+    pub fn out_dim(&self) -> usize {
+        self.w.nrows()
+    }
+}
+
+/// Diagnostics of one [`solve_linear_sfa`] call.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SolveInfo {
+    /// Covariance eigendirections dropped before whitening (rank deficiency).
+    pub dropped: usize,
+    /// Eigenvalues of the whitened derivative covariance for the kept outputs, ascending:
+    /// the Delta values (Eq. 1) of the outputs on the training data.
+    pub delta: Vec<f64>,
+    /// Outputs that could not be filled because fewer than `out_dim` directions survived
+    /// whitening; those outputs are constant 0.
+    pub missing: usize,
+}
+
+/// Whitening / noise parameters for [`solve_linear_sfa`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SolveParams {
+    /// Relative eigenvalue threshold (see `SfaConfig::whitening_threshold`).
+    pub rel_threshold: f64,
+    /// Absolute eigenvalue floor (see `SfaConfig::min_variance`).
+    pub min_variance: f64,
+    /// Variance of white noise whose expected effect is added to the moments
+    /// (`C += v I`, `<xdot xdot^T> += 2 v I`); 0 for none.
+    pub noise_var: f64,
+}
+
+/// Eigen-decomposition with eigenpairs sorted by eigenvalue (nalgebra's are unsorted).
+fn sorted_eigen(m: DMatrix<f64>, ascending: bool) -> (Vec<f64>, DMatrix<f64>) {
+    let n = m.nrows();
+    let e = SymmetricEigen::new(m);
+    let mut idx: Vec<usize> = (0..n).collect();
+    idx.sort_by(|&a, &b| {
+        let o = e.eigenvalues[a].total_cmp(&e.eigenvalues[b]);
+        if ascending {
+            o
+        } else {
+            o.reverse()
+        }
+    });
+    let vals = idx.iter().map(|&i| e.eigenvalues[i]).collect();
+    let mut vecs = DMatrix::zeros(n, n);
+    for (k, &i) in idx.iter().enumerate() {
+        vecs.set_column(k, &e.eigenvectors.column(i));
+    }
+    (vals, vecs)
+}
+
+/// A linear SFA solution in f64: `y = w x + b` (`w`: `out_dim x in_dim`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct LinearSfa64 {
+    /// Projection, one output per row.
+    pub w: DMatrix<f64>,
+    /// Bias `-w mean`.
+    pub b: DVector<f64>,
+}
+
+impl LinearSfa64 {
+    /// Rounds to the f32 form used by the network.
+    pub fn to_f32(&self) -> LinearSfa {
+        LinearSfa {
+            w: self.w.map(|v| v as f32),
+            b: self.b.map(|v| v as f32),
+        }
+    }
+}
+
+/// Solves linear SFA from accumulated moments (paper Eqs. 1-4): the outputs `y = W(x - mean)`
+/// with zero mean (Eq. 2), unit variance (Eq. 3), decorrelated (Eq. 4), and minimal
+/// `Delta = <ydot^2>` (Eq. 1), slowest first.
+///
+/// Method: eigendecompose `C = U L U^T`, drop directions with eigenvalue below
+/// `max(rel_threshold * L_max, min_variance)`, whiten with `S = U_k L_k^(-1/2)`, eigendecompose
+/// `S^T <xdot xdot^T> S = V D V^T` and take the `out_dim` smallest: `W = (S V)^T`.
+/// If fewer than `out_dim` directions survive, the remaining outputs are zero.
+pub fn solve_linear_sfa_f64(
+    m: &Moments,
+    out_dim: usize,
+    p: SolveParams,
+) -> (LinearSfa64, SolveInfo) {
+    let d = m.dim();
+    let (mean, mut c, mut s) = m.finish();
+    for i in 0..d {
+        c[(i, i)] += p.noise_var; // expected noise: C + v I
+        s[(i, i)] += 2.0 * p.noise_var; // derivative of white noise: 2 v I
+    }
+    let (lam, u) = sorted_eigen(c, false);
+    let lmax = lam.first().copied().unwrap_or(0.0);
+    let thr = (p.rel_threshold * lmax).max(p.min_variance);
+    let k = lam.iter().take_while(|&&l| l > thr && l > 0.0).count();
+    let dropped = d - k;
+    // whitening matrix S = U_k L_k^{-1/2}  (d x k): S^T C S = I (Eqs. 3, 4)
+    let mut sw = DMatrix::<f64>::zeros(d, k);
+    for j in 0..k {
+        let f = 1.0 / lam[j].sqrt();
+        for i in 0..d {
+            sw[(i, j)] = u[(i, j)] * f;
+        }
+    }
+    let m_out = out_dim.min(k);
+    let mut w = DMatrix::<f64>::zeros(out_dim, d);
+    let mut delta = Vec::with_capacity(m_out);
+    if k > 0 {
+        // whitened derivative covariance; its smallest eigenvalues minimise Eq. (1)
+        let sd = s * &sw;
+        let wd = sw.transpose() * sd;
+        let (dl, v) = sorted_eigen(wd, true);
+        let proj = &sw * v.columns(0, m_out); // d x m_out
+        for j in 0..m_out {
+            // sign convention: the largest-magnitude weight of each output is positive
+            let col = proj.column(j);
+            let imax = col.iamax();
+            let sg = if col[imax] < 0.0 { -1.0 } else { 1.0 };
+            for i in 0..d {
+                w[(j, i)] = sg * col[i];
+            }
+            delta.push(dl[j]);
+        }
+    }
+    let b = -(&w * &mean); // Eq. (2): zero mean
+    (
+        LinearSfa64 { w, b },
+        SolveInfo {
+            dropped,
+            delta,
+            missing: out_dim - m_out,
+        },
+    )
+}
+
+/// [`solve_linear_sfa_f64`] rounded to f32 weights (the network's form).
+pub fn solve_linear_sfa(m: &Moments, out_dim: usize, p: SolveParams) -> (LinearSfa, SolveInfo) {
+    let (l, i) = solve_linear_sfa_f64(m, out_dim, p);
+    (l.to_f32(), i)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_abs_diff_eq;
+
+    fn params() -> SolveParams {
+        SolveParams {
+            rel_threshold: 1e-6,
+            min_variance: 1e-12,
+            noise_var: 0.0,
+        }
+    }
+
+    fn apply(l: &LinearSfa, x: &DMatrix<f32>) -> DMatrix<f64> {
+        let mut y = l.w.clone() * x;
+        for mut c in y.column_iter_mut() {
+            c += &l.b;
+        }
+        y.map(|v| v as f64)
+    }
+
+    #[test]
+    fn syrk_matches_full_product() {
+        let x = DMatrix::<f32>::from_fn(300, 50, |i, j| ((i * 7 + j * 13) % 17) as f32 - 8.0);
+        let mut out = DMatrix::<f64>::zeros(300, 300);
+        syrk_upper_add(&x, 50, &mut out);
+        let full = (&x * x.transpose()).map(|v| v as f64);
+        for c in 0..300 {
+            for r in 0..=c {
+                assert_abs_diff_eq!(out[(r, c)], full[(r, c)], epsilon = 1e-3);
+            }
+        }
+    }
+
+    #[test]
+    fn block_merge_equals_single_block() {
+        let x = DMatrix::<f32>::from_fn(5, 200, |i, j| {
+            ((j as f32) * 0.1 * (i as f32 + 1.0)).sin() + 3.0
+        });
+        let mut a = Moments::new(5);
+        a.add_block(&x, 200, &(0..199).collect::<Vec<_>>());
+        // two blocks sharing column 80: it counts once as a sample, once as a pair end
+        let mut c1 = Moments::new(5);
+        c1.add_block(
+            &x.columns(0, 81).into_owned(),
+            80,
+            &(0..80).collect::<Vec<_>>(),
+        );
+        let mut c2 = Moments::new(5);
+        c2.add_block(
+            &x.columns(80, 120).into_owned(),
+            120,
+            &(0..119).collect::<Vec<_>>(),
+        );
+        c1.merge(&c2);
+        let (ma, ca, sa) = a.finish();
+        let (mc, cc, sc) = c1.finish();
+        assert_eq!(c1.count(), 200);
+        assert_eq!(c1.diff_count(), 199);
+        for i in 0..5 {
+            assert_abs_diff_eq!(ma[i], mc[i], epsilon = 1e-9);
+            for j in 0..5 {
+                assert_abs_diff_eq!(ca[(i, j)], cc[(i, j)], epsilon = 1e-6);
+                assert_abs_diff_eq!(sa[(i, j)], sc[(i, j)], epsilon = 1e-6);
+            }
+        }
+    }
+
+    #[test]
+    fn outputs_are_white_and_sorted() {
+        // mixture of sines of different frequencies
+        let n = 4000;
+        let src = DMatrix::<f64>::from_fn(4, n, |i, t| {
+            let f = [0.003, 0.011, 0.05, 0.2][i];
+            (t as f64 * f * std::f64::consts::TAU + i as f64).sin()
+        });
+        let mix = DMatrix::<f64>::from_row_slice(
+            6,
+            4,
+            &[
+                1.0, 0.5, 0.2, 0.1, 0.3, 1.0, 0.1, 0.7, 0.2, 0.2, 1.0, 0.3, 0.9, 0.1, 0.3, 1.0,
+                0.5, 0.5, 0.5, 0.5, 0.1, 0.9, 0.4, 0.2,
+            ],
+        );
+        let x = (&mix * &src).map(|v| (v + 2.0) as f32);
+        let mut m = Moments::new(6);
+        m.add_block(&x, n, &(0..n - 1).collect::<Vec<_>>());
+        let (l, info) = solve_linear_sfa(&m, 3, params());
+        assert_eq!(info.dropped, 2, "6 signals of rank 4");
+        assert_eq!(info.missing, 0);
+        assert!(
+            info.delta.windows(2).all(|w| w[0] <= w[1]),
+            "{:?}",
+            info.delta
+        );
+        let y = apply(&l, &x);
+        for i in 0..3 {
+            let mean = y.row(i).mean();
+            assert_abs_diff_eq!(mean, 0.0, epsilon = 1e-5);
+            for j in 0..3 {
+                let cov = y.row(i).dot(&y.row(j)) / n as f64;
+                assert_abs_diff_eq!(cov, if i == j { 1.0 } else { 0.0 }, epsilon = 1e-4);
+            }
+        }
+        // slowest output recovers the slowest source
+        let s0 = src.row(0);
+        let corr = y.row(0).dot(&s0) / (n as f64) / (s0.dot(&s0) / n as f64).sqrt();
+        assert!(corr.abs() > 0.999, "corr = {corr}");
+    }
+
+    #[test]
+    fn constant_input_is_finite() {
+        let x = DMatrix::<f32>::from_element(4, 100, 0.25);
+        let mut m = Moments::new(4);
+        m.add_block(&x, 100, &(0..99).collect::<Vec<_>>());
+        let (l, info) = solve_linear_sfa(&m, 2, params());
+        assert_eq!(info.dropped, 4);
+        assert_eq!(info.missing, 2);
+        assert!(l.w.iter().all(|v| v.is_finite()) && l.b.iter().all(|v| v.is_finite()));
+        let y = apply(&l, &x);
+        assert!(y.iter().all(|v| *v == 0.0));
+    }
+
+    #[test]
+    fn expected_noise_regularizes() {
+        let x = DMatrix::<f32>::from_element(3, 50, 1.0);
+        let mut m = Moments::new(3);
+        m.add_block(&x, 50, &(0..49).collect::<Vec<_>>());
+        let (_, info) = solve_linear_sfa(
+            &m,
+            3,
+            SolveParams {
+                noise_var: 0.01,
+                ..params()
+            },
+        );
+        assert_eq!(info.dropped, 0);
+        for d in info.delta {
+            assert_abs_diff_eq!(d, 2.0, epsilon = 1e-9);
+        }
+    }
+}

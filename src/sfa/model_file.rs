@@ -1,0 +1,237 @@
+//! The versioned SFA model file: [`SfaNetwork::save`] and [`SfaNetwork::load`].
+//!
+//! Layout (all integers little-endian):
+//! `MAGIC (8 bytes) | version u32 | header_len u64 | header (JSON) | payload_len u64 |
+//!  payload (f32 LE weights) | SHA-256 of everything before it (32 bytes)`.
+//! The JSON header holds the [`SfaConfig`] used (hence the geometry), the derived geometry (a
+//! cross-check), the caller's metadata and the payload size. The payload holds, per layer and
+//! distinct node, `stage1.w` (column-major), `stage1.b`, `stage2.w`, `stage2.b`.
+
+use std::fs;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use crate::sfa::config::{LayerGeom, SfaConfig};
+use crate::sfa::linear::LinearSfa;
+use crate::sfa::network::SfaNetwork;
+use crate::sfa::node::SfaNode;
+use crate::sfa::SfaError;
+
+/// Magic bytes at the start of every model file.
+pub const MAGIC: &[u8; 8] = b"SFAICAC\x01";
+/// Format version written and accepted by this build.
+pub const FORMAT_VERSION: u32 = 1;
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Header {
+    config: SfaConfig,
+    geometry: Vec<LayerGeom>,
+    metadata: serde_json::Value,
+    payload_floats: u64,
+}
+
+fn payload_floats(geom: &[LayerGeom]) -> usize {
+    geom.iter()
+        .map(|g| {
+            g.distinct_nodes()
+                * (g.reduce_dim * g.in_dim + g.reduce_dim + g.out_dim * g.exp_dim + g.out_dim)
+        })
+        .sum()
+}
+
+fn put(buf: &mut Vec<u8>, v: &[f32]) {
+    for x in v {
+        buf.extend_from_slice(&x.to_le_bytes());
+    }
+}
+
+impl SfaNetwork {
+    /// Writes the model to `path` atomically: to a temporary file in the same directory,
+    /// synced, then renamed over `path`. `metadata` (seed, git revision, data set, ...) is
+    /// stored verbatim and returned by [`SfaNetwork::load`].
+    pub fn save(&self, path: &Path, metadata: &serde_json::Value) -> Result<(), SfaError> {
+        let header = Header {
+            config: self.cfg.clone(),
+            geometry: self.geom.clone(),
+            metadata: metadata.clone(),
+            payload_floats: payload_floats(&self.geom) as u64,
+        };
+        let hj = serde_json::to_vec(&header)?;
+        let mut payload = Vec::with_capacity(header.payload_floats as usize * 4);
+        for layer in &self.layers {
+            for node in layer {
+                for st in [&node.stage1, &node.stage2] {
+                    put(&mut payload, st.w.as_slice());
+                    put(&mut payload, st.b.as_slice());
+                }
+            }
+        }
+        let mut buf = Vec::with_capacity(hj.len() + payload.len() + 64);
+        buf.extend_from_slice(MAGIC);
+        buf.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+        buf.extend_from_slice(&(hj.len() as u64).to_le_bytes());
+        buf.extend_from_slice(&hj);
+        buf.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+        buf.extend_from_slice(&payload);
+        let sum = Sha256::digest(&buf);
+        buf.extend_from_slice(&sum);
+
+        let io = |e| SfaError::FileIo {
+            path: path.to_path_buf(),
+            source: e,
+        };
+        let dir = path
+            .parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
+        let name = path.file_name().ok_or_else(|| SfaError::FileIo {
+            path: path.to_path_buf(),
+            source: std::io::Error::new(std::io::ErrorKind::InvalidInput, "no file name"),
+        })?;
+        let tmp: PathBuf = dir.join(format!(
+            ".{}.tmp-{}",
+            name.to_string_lossy(),
+            std::process::id()
+        ));
+        let res = (|| {
+            let mut f = fs::File::create(&tmp)?;
+            f.write_all(&buf)?;
+            f.sync_all()?;
+            fs::rename(&tmp, path)
+        })();
+        if let Err(e) = res {
+            let _ = fs::remove_file(&tmp);
+            return Err(io(e));
+        }
+        Ok(())
+    }
+
+    /// Reads and validates a model file: magic bytes, format version, sizes, SHA-256
+    /// checksum, config and geometry. Returns the network and the caller's metadata.
+    pub fn load(path: &Path) -> Result<(SfaNetwork, serde_json::Value), SfaError> {
+        let bytes = fs::read(path).map_err(|e| SfaError::FileIo {
+            path: path.to_path_buf(),
+            source: e,
+        })?;
+        Self::from_bytes(&bytes, path)
+    }
+
+    /// [`SfaNetwork::load`] from memory; `path` only names the source in errors.
+    pub fn from_bytes(
+        bytes: &[u8],
+        path: &Path,
+    ) -> Result<(SfaNetwork, serde_json::Value), SfaError> {
+        let p = || path.to_path_buf();
+        let trunc = |detail: String| SfaError::Truncated { path: p(), detail };
+        let corrupt = |detail: String| SfaError::Corrupt { path: p(), detail };
+        let len = bytes.len();
+        if len < MAGIC.len() || &bytes[..MAGIC.len()] != MAGIC {
+            if len < MAGIC.len() && bytes == &MAGIC[..len] {
+                return Err(trunc(format!("{len} bytes, shorter than the magic bytes")));
+            }
+            return Err(SfaError::NotAModel {
+                path: p(),
+                expected: String::from_utf8_lossy(MAGIC).into_owned(),
+            });
+        }
+        let rd_u32 = |o: usize| u32::from_le_bytes(bytes[o..o + 4].try_into().expect("4 bytes"));
+        let rd_u64 = |o: usize| u64::from_le_bytes(bytes[o..o + 8].try_into().expect("8 bytes"));
+        if len < 12 {
+            return Err(trunc(format!("{len} bytes, the format version is missing")));
+        }
+        let version = rd_u32(8);
+        if version != FORMAT_VERSION {
+            return Err(SfaError::Version {
+                path: p(),
+                found: version,
+                expected: FORMAT_VERSION,
+            });
+        }
+        if len < 20 {
+            return Err(trunc(format!("{len} bytes, the header length is missing")));
+        }
+        let hl = rd_u64(12) as usize;
+        let h_end = 20usize.saturating_add(hl);
+        if h_end.saturating_add(8) > len {
+            return Err(trunc(format!(
+                "header of {hl} bytes (+ payload length) ends past the end of the {len}-byte file"
+            )));
+        }
+        let pl = rd_u64(h_end) as usize;
+        let total = h_end
+            .saturating_add(8)
+            .saturating_add(pl)
+            .saturating_add(32);
+        if len < total {
+            return Err(trunc(format!(
+                "file has {len} bytes, its header and payload sizes need {total}"
+            )));
+        }
+        if len > total {
+            return Err(corrupt(format!(
+                "{} trailing bytes after the checksum",
+                len - total
+            )));
+        }
+        let sum = Sha256::digest(&bytes[..total - 32]);
+        if sum.as_slice() != &bytes[total - 32..] {
+            return Err(corrupt("SHA-256 checksum mismatch".into()));
+        }
+        let header: Header = serde_json::from_slice(&bytes[20..h_end])
+            .map_err(|e| corrupt(format!("header JSON: {e}")))?;
+        header
+            .config
+            .validate()
+            .map_err(|e| corrupt(format!("stored config: {e}")))?;
+        let geom = header.config.geometry();
+        if geom != header.geometry {
+            return Err(corrupt(
+                "stored geometry does not match the stored config".into(),
+            ));
+        }
+        let nf = payload_floats(&geom);
+        if header.payload_floats as usize != nf || pl != nf * 4 {
+            return Err(corrupt(format!(
+                "payload has {pl} bytes ({} floats declared), the geometry needs {nf} floats",
+                header.payload_floats
+            )));
+        }
+        let payload = &bytes[h_end + 8..h_end + 8 + pl];
+        let mut off = 0usize;
+        let mut take = |n: usize| -> Vec<f32> {
+            let v = payload[off * 4..(off + n) * 4]
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
+                .collect();
+            off += n;
+            v
+        };
+        let mut layers = Vec::with_capacity(geom.len());
+        for g in &geom {
+            let mut nodes = Vec::with_capacity(g.distinct_nodes());
+            for _ in 0..g.distinct_nodes() {
+                let mut st = |o: usize, i: usize| LinearSfa {
+                    w: DMatrix::from_vec(o, i, take(o * i)),
+                    b: DVector::from_vec(take(o)),
+                };
+                let stage1 = st(g.reduce_dim, g.in_dim);
+                let stage2 = st(g.out_dim, g.exp_dim);
+                nodes.push(SfaNode { stage1, stage2 });
+            }
+            layers.push(nodes);
+        }
+        Ok((
+            SfaNetwork {
+                cfg: header.config,
+                geom,
+                layers,
+            },
+            header.metadata,
+        ))
+    }
+}

@@ -1,0 +1,66 @@
+//! One SFA node (paper Sec. 2, inset of Fig. 1): linear SFA to `reduce_dim` -> quadratic
+//! expansion -> (white noise, training only) -> linear SFA to `out_dim` -> optional clipping.
+//! Evaluation works on blocks of samples (one per column) with caller-owned buffers.
+
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+
+use crate::sfa::expand::expand_columns;
+use crate::sfa::linear::LinearSfa;
+
+/// A trained node.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SfaNode {
+    /// Stage 1: linear SFA from the node input to `reduce_dim`.
+    pub stage1: LinearSfa,
+    /// Stage 2: linear SFA from the quadratic expansion to `out_dim`.
+    pub stage2: LinearSfa,
+}
+
+/// Computes `y[:, 0..n] = l.w * x[:, 0..n] + l.b` without allocating (beyond the GEMM backend's
+/// packing buffer).
+pub fn apply_linear(l: &LinearSfa, x: &DMatrix<f32>, n: usize, y: &mut DMatrix<f32>) {
+    let mut yv = y.columns_mut(0, n);
+    yv.gemm(1.0, &l.w, &x.columns(0, n), 0.0);
+    for mut c in yv.column_iter_mut() {
+        c += &l.b;
+    }
+}
+
+/// Clips every value of the first `n` columns of `y` to `[-c, c]`.
+pub fn clip_columns(y: &mut DMatrix<f32>, n: usize, c: f32) {
+    let r = y.nrows();
+    for v in &mut y.as_mut_slice()[..r * n] {
+        *v = v.clamp(-c, c);
+    }
+}
+
+impl SfaNode {
+    /// Input dimension.
+    pub fn in_dim(&self) -> usize {
+        self.stage1.in_dim()
+    }
+    /// Output dimension.
+    pub fn out_dim(&self) -> usize {
+        self.stage2.out_dim()
+    }
+
+    /// Evaluates the node on the first `n` columns of `x` (`in_dim x >= n`), using `y1`
+    /// (`reduce_dim x >= n`) and `e` (`expanded x >= n`) as scratch, writing `y` (`out_dim x >= n`).
+    pub fn eval(
+        &self,
+        x: &DMatrix<f32>,
+        n: usize,
+        y1: &mut DMatrix<f32>,
+        e: &mut DMatrix<f32>,
+        y: &mut DMatrix<f32>,
+        clip: Option<f32>,
+    ) {
+        apply_linear(&self.stage1, x, n, y1);
+        expand_columns(y1, n, e);
+        apply_linear(&self.stage2, e, n, y);
+        if let Some(c) = clip {
+            clip_columns(y, n, c);
+        }
+    }
+}

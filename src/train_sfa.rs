@@ -1,0 +1,224 @@
+//! train_sfa: `collect` frames -> a trained hierarchical SFA network, its model file, and a
+//! report that says whether the features are slow and whether they say where the arm is:
+//! per-output slowness Delta (Eq. 1) on the training and held-out frames, and the R^2 of a
+//! least-squares linear readout of each joint angle's sin and cos from the outputs (fitted on
+//! the training frames, scored on the held-out ones).
+
+use crate::config::Config;
+use crate::log::{read_frames, FrameLog};
+use crate::provenance::{self, CRATE_VERSION, GIT_REVISION};
+use crate::sfa::{self, metrics, Frames, SfaNetwork, TrainReport};
+use anyhow::{bail, Context};
+use nalgebra::DMatrix;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// The names of the readout targets, in column order.
+pub const READOUT_TARGETS: [&str; 6] = ["sin q0", "cos q0", "sin q1", "cos q1", "sin q2", "cos q2"];
+
+/// Everything `sfa_report.json` holds.
+#[derive(Clone, Debug, Serialize)]
+pub struct SfaReport {
+    /// Crate version that wrote it.
+    pub crate_version: String,
+    /// Git revision of the binary.
+    pub git_revision: String,
+    /// Master seed.
+    pub seed: u64,
+    /// Hash of the effective config.
+    pub config_hash: String,
+    /// The training frames file.
+    pub frames_path: String,
+    /// Number of training frames.
+    pub frames: usize,
+    /// The held-out frames file, if any.
+    pub heldout_path: Option<String>,
+    /// Number of held-out frames.
+    pub heldout_frames: usize,
+    /// The model file written.
+    pub model_path: String,
+    /// `share_weights` of each layer.
+    pub share_weights: Vec<bool>,
+    /// Per layer: time, dropped directions, Delta of every node output.
+    pub training: TrainReport,
+    /// Delta (Eq. 1) of each of the outputs on the training frames, slowest first.
+    pub delta_train: Vec<f64>,
+    /// Delta of each output on the held-out frames (unit variance on those frames).
+    pub delta_heldout: Option<Vec<f64>>,
+    /// Mean over outputs of held-out Delta / training Delta (1 = no overfitting).
+    pub delta_ratio_mean: Option<f64>,
+    /// Which frames the readout R^2 is scored on: "heldout" or "train" (no held-out given).
+    pub readout_scored_on: String,
+    /// R^2 of the linear readout of each target in [`READOUT_TARGETS`] order.
+    pub readout_r2: Vec<(String, f64)>,
+    /// Wall time of the whole command, seconds.
+    pub seconds: f64,
+}
+
+/// What `train-sfa` wrote.
+#[derive(Clone, Debug)]
+pub struct TrainSfaOutput {
+    /// The report (also written as JSON).
+    pub report: SfaReport,
+    /// Where the report went.
+    pub report_path: PathBuf,
+}
+
+/// The report's path for a model at `model`: `sfa_report.json` beside it for the default name
+/// `sfa.model`, `<stem>_report.json` otherwise.
+pub fn report_path(model: &Path) -> PathBuf {
+    let stem = model
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    model.with_file_name(format!("{stem}_report.json"))
+}
+
+fn load_frames(path: &Path, cfg: &Config, what: &str) -> anyhow::Result<FrameLog> {
+    let log = read_frames(path).with_context(|| format!("reading the {what} frames"))?;
+    if (log.width, log.height) != (cfg.sfa.input_width, cfg.sfa.input_height) {
+        bail!(
+            "{}: frames are {}x{} but the SFA network expects {}x{} ([sfa] input_width x input_height)",
+            path.display(),
+            log.width,
+            log.height,
+            cfg.sfa.input_width,
+            cfg.sfa.input_height
+        );
+    }
+    if !log.complete() {
+        eprintln!(
+            "warning: {} is from an interrupted collect ({} frames): using what it holds",
+            path.display(),
+            log.len()
+        );
+    }
+    Ok(log)
+}
+
+fn features(net: &SfaNetwork, log: &FrameLog) -> anyhow::Result<Vec<f32>> {
+    let mut out = vec![0.0f32; log.len() * net.output_dim()];
+    net.forward_batch(&log.pixels, &mut out)?;
+    Ok(out)
+}
+
+fn to_matrix(rows: usize, cols: usize, data: &[f32]) -> DMatrix<f64> {
+    DMatrix::from_fn(rows, cols, |i, j| f64::from(data[i * cols + j]))
+}
+
+fn joint_targets(log: &FrameLog) -> DMatrix<f64> {
+    DMatrix::from_fn(log.len(), 6, |i, j| {
+        let q = f64::from(log.states[i].joints[j / 2]);
+        if j % 2 == 0 {
+            q.sin()
+        } else {
+            q.cos()
+        }
+    })
+}
+
+/// Trains the network on `frames` (one sequence), scores it on `heldout`, writes the model to
+/// `out` and the report beside it.
+pub fn train_sfa(
+    cfg: &Config,
+    frames: &Path,
+    heldout: Option<&Path>,
+    out: &Path,
+    command: &str,
+) -> anyhow::Result<TrainSfaOutput> {
+    let start = Instant::now();
+    let train_log = load_frames(frames, cfg, "training")?;
+    let held_log = heldout
+        .map(|p| load_frames(p, cfg, "held-out"))
+        .transpose()?;
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    let lengths = [train_log.len()];
+    let input = Frames {
+        width: train_log.width,
+        height: train_log.height,
+        pixels: &train_log.pixels,
+        sequence_lengths: &lengths,
+    };
+    let (net, training) = sfa::train(
+        &cfg.sfa,
+        &input,
+        crate::seed::derive(cfg.seed, "sfa/noise"),
+        true,
+    )?;
+    let dim = net.output_dim();
+    let train_feat = features(&net, &train_log)?;
+    let delta_train = metrics::delta_f32(&train_feat, dim, &lengths);
+    let x_train = to_matrix(train_log.len(), dim, &train_feat);
+    let y_train = joint_targets(&train_log);
+    let (delta_heldout, readout, scored_on) = match &held_log {
+        Some(h) => {
+            let feat = features(&net, h)?;
+            let d = metrics::delta_f32(&feat, dim, &[h.len()]);
+            let r2 = metrics::linear_readout_r2(
+                &x_train,
+                &y_train,
+                &to_matrix(h.len(), dim, &feat),
+                &joint_targets(h),
+            )?;
+            (Some(d), r2, "heldout")
+        }
+        None => (
+            None,
+            metrics::linear_readout_r2(&x_train, &y_train, &x_train, &y_train)?,
+            "train",
+        ),
+    };
+    let delta_ratio_mean = delta_heldout.as_ref().map(|h| {
+        h.iter()
+            .zip(&delta_train)
+            .map(|(a, b)| a / b.max(1e-12))
+            .sum::<f64>()
+            / h.len().max(1) as f64
+    });
+    let metadata = serde_json::json!({
+        "crate_version": CRATE_VERSION,
+        "git_revision": GIT_REVISION,
+        "seed": cfg.seed,
+        "config": cfg.to_toml(),
+        "config_hash": cfg.hash(),
+        "frames": frames.display().to_string(),
+        "frames_config_hash": train_log.metadata.get("config_hash"),
+        "command": command,
+    });
+    net.save(out, &metadata)?;
+    let report = SfaReport {
+        crate_version: CRATE_VERSION.into(),
+        git_revision: GIT_REVISION.into(),
+        seed: cfg.seed,
+        config_hash: cfg.hash(),
+        frames_path: frames.display().to_string(),
+        frames: train_log.len(),
+        heldout_path: heldout.map(|p| p.display().to_string()),
+        heldout_frames: held_log.as_ref().map_or(0, |h| h.len()),
+        model_path: out.display().to_string(),
+        share_weights: cfg.sfa.layers.iter().map(|l| l.share_weights).collect(),
+        training,
+        delta_train,
+        delta_heldout,
+        delta_ratio_mean,
+        readout_scored_on: scored_on.into(),
+        readout_r2: READOUT_TARGETS
+            .iter()
+            .map(|s| s.to_string())
+            .zip(readout)
+            .collect(),
+        seconds: start.elapsed().as_secs_f64(),
+    };
+    let report_path = report_path(out);
+    let tmp = provenance::temp_path(&report_path);
+    std::fs::write(&tmp, serde_json::to_string_pretty(&report)?)
+        .with_context(|| format!("cannot write {}", tmp.display()))?;
+    provenance::commit(&tmp, &report_path)?;
+    Ok(TrainSfaOutput {
+        report,
+        report_path,
+    })
+}

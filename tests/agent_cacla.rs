@@ -1,0 +1,254 @@
+//! CACLA tests: learning a 1-D reaching task, the actor rule (update only on positive TD
+//! error), the TD error using the pre-update critic, and configuration validation.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use sfa_icac::agent::{Agent, AgentError, Cacla, CaclaConfig, Transition};
+
+/// Point on a line: x' = x + 0.1 a; goal |x| < 0.1 (+10, terminal), else reward -|x|.
+struct Line {
+    x: f32,
+    rng: ChaCha8Rng,
+}
+
+const MAX_STEPS: usize = 100;
+
+impl Line {
+    fn reset(&mut self) {
+        let m: f32 = self.rng.random_range(0.5..1.0);
+        self.x = if self.rng.random_bool(0.5) { m } else { -m };
+    }
+    fn step(&mut self, a: f32) -> (f32, bool) {
+        self.x = (self.x + 0.1 * a).clamp(-2.0, 2.0);
+        if self.x.abs() < 0.1 {
+            (10.0, true)
+        } else {
+            (-self.x.abs(), false)
+        }
+    }
+}
+
+/// Mean episode length of greedy episodes from fixed starts.
+fn greedy_steps(agent: &mut Cacla) -> f32 {
+    let starts = [-1.0f32, -0.8, -0.6, 0.6, 0.8, 1.0];
+    let mut total = 0;
+    for &x0 in &starts {
+        let mut x = x0;
+        let mut steps = 0;
+        let mut a = [0.0f32];
+        while steps < MAX_STEPS {
+            agent.act_greedy(&[x], &mut a);
+            x = (x + 0.1 * a[0]).clamp(-2.0, 2.0);
+            steps += 1;
+            if x.abs() < 0.1 {
+                break;
+            }
+        }
+        total += steps;
+    }
+    total as f32 / starts.len() as f32
+}
+
+fn small_config() -> CaclaConfig {
+    CaclaConfig {
+        batch_size: 64,
+        replay_capacity: 20_000,
+        ..CaclaConfig::default()
+    }
+}
+
+#[test]
+fn cacla_learns_a_one_dimensional_reaching_task() {
+    let mut agent = Cacla::new(1, 1, &small_config(), 7).unwrap();
+    let before = greedy_steps(&mut agent);
+    let mut env = Line {
+        x: 0.0,
+        rng: ChaCha8Rng::seed_from_u64(99),
+    };
+    let mut noisy_lengths = Vec::new();
+    for _ in 0..800 {
+        env.reset();
+        let mut steps = 0;
+        loop {
+            let obs = [env.x];
+            let mut a = [0.0f32];
+            agent.act(&obs, &mut a);
+            let (r, terminal) = env.step(a[0]);
+            steps += 1;
+            let next = [env.x];
+            agent
+                .learn(&Transition {
+                    obs: &obs,
+                    action: &a,
+                    reward: r,
+                    next_obs: &next,
+                    terminal,
+                })
+                .unwrap();
+            if terminal || steps >= MAX_STEPS {
+                break;
+            }
+        }
+        noisy_lengths.push(steps as f32);
+    }
+    let after = greedy_steps(&mut agent);
+    let early: f32 = noisy_lengths[..20].iter().sum::<f32>() / 20.0;
+    let late: f32 = noisy_lengths[700..].iter().sum::<f32>() / 100.0;
+    // the optimum is 5-10 steps from |x0| in [0.5, 1]; an untrained actor needs ~30-100
+    assert!(
+        after < 30.0 && after < before - 5.0,
+        "greedy steps before {before}, after {after}"
+    );
+    assert!(
+        late < 0.7 * early && late < 25.0,
+        "noisy steps: first 20 episodes {early}, last 100 episodes {late}"
+    );
+    eprintln!("greedy {before} -> {after}; noisy {early} -> {late}");
+}
+
+fn transition_case(reward: f32) -> (Cacla, Cacla, f32, f32) {
+    let cfg = CaclaConfig {
+        batch_size: 4,
+        ..CaclaConfig::default()
+    };
+    let mut agent = Cacla::new(3, 2, &cfg, 11).unwrap();
+    let obs = [0.2f32, -0.4, 0.7];
+    let next = [0.25f32, -0.35, 0.6];
+    let action = [0.9f32, -0.9];
+    let v = agent.value(&obs);
+    let v_next = agent.value(&next);
+    let expected = reward + cfg.gamma * v_next - v;
+    let before = agent.clone();
+    let info = agent
+        .learn(&Transition {
+            obs: &obs,
+            action: &action,
+            reward,
+            next_obs: &next,
+            terminal: false,
+        })
+        .unwrap();
+    assert_eq!(info.actor_updated, info.td_error > 0.0);
+    (before, agent, info.td_error, expected)
+}
+
+#[test]
+fn actor_unchanged_when_td_error_negative() {
+    let (before, after, delta, expected) = transition_case(-50.0);
+    assert!(delta < 0.0);
+    // delta uses the critic before its update (CACLA)
+    assert_eq!(delta.to_bits(), expected.to_bits());
+    assert_eq!(before.actor().params(), after.actor().params());
+    assert_ne!(before.critic().params(), after.critic().params());
+}
+
+#[test]
+fn actor_moves_towards_action_when_td_error_positive() {
+    let (mut before, mut after, delta, expected) = transition_case(50.0);
+    assert!(delta > 0.0);
+    assert_eq!(delta.to_bits(), expected.to_bits());
+    assert_ne!(before.actor().params(), after.actor().params());
+    let obs = [0.2f32, -0.4, 0.7];
+    let target = [0.9f32, -0.9];
+    let (mut a0, mut a1) = ([0.0f32; 2], [0.0f32; 2]);
+    before.act_greedy(&obs, &mut a0);
+    after.act_greedy(&obs, &mut a1);
+    let d = |a: &[f32; 2]| (a[0] - target[0]).powi(2) + (a[1] - target[1]).powi(2);
+    assert!(
+        d(&a1) < d(&a0),
+        "actor output {a0:?} -> {a1:?}, target {target:?}"
+    );
+}
+
+#[test]
+fn terminal_transitions_do_not_bootstrap() {
+    let mut agent = Cacla::new(2, 1, &small_config(), 5).unwrap();
+    let (obs, next) = ([0.3f32, 0.1], [0.5f32, -0.2]);
+    let v = agent.value(&obs);
+    let info = agent
+        .learn(&Transition {
+            obs: &obs,
+            action: &[0.1],
+            reward: 1.0,
+            next_obs: &next,
+            terminal: true,
+        })
+        .unwrap();
+    assert_eq!(info.td_error.to_bits(), (1.0 - v).to_bits());
+}
+
+#[test]
+fn actions_are_clamped_and_noisy() {
+    let mut agent = Cacla::new(2, 3, &CaclaConfig::default(), 3).unwrap();
+    let obs = [100.0f32, -100.0];
+    let mut a = [0.0f32; 3];
+    let mut seen = std::collections::HashSet::new();
+    for _ in 0..200 {
+        agent.act(&obs, &mut a);
+        assert!(a.iter().all(|v| (-1.0..=1.0).contains(v)));
+        seen.insert(a[0].to_bits());
+    }
+    assert!(seen.len() > 10);
+    agent.act_greedy(&[0.1, 0.2], &mut a);
+    let mut b = [0.0f32; 3];
+    agent.act_greedy(&[0.1, 0.2], &mut b);
+    assert_eq!(a, b);
+}
+
+#[test]
+fn config_validation_names_field_value_and_range() {
+    let bad = CaclaConfig {
+        sigma: -0.3,
+        ..CaclaConfig::default()
+    };
+    assert_eq!(
+        bad.validate().unwrap_err(),
+        "sigma = -0.3: expected a number > 0"
+    );
+    let bad = CaclaConfig {
+        gamma: 1.5,
+        ..CaclaConfig::default()
+    };
+    assert!(bad.validate().unwrap_err().starts_with("gamma = 1.5"));
+    assert!(matches!(
+        Cacla::new(3, 3, &CaclaConfig { batch_size: 0, ..CaclaConfig::default() }, 0),
+        Err(AgentError::InvalidConfig(m)) if m.contains("batch_size = 0")
+    ));
+    // serde: missing fields take defaults, unknown fields are rejected
+    let c: CaclaConfig = serde_json::from_str(r#"{"sigma": 0.2}"#).unwrap();
+    assert_eq!(c.sigma, 0.2);
+    assert_eq!(c.batch_size, 1000);
+    assert!(serde_json::from_str::<CaclaConfig>(r#"{"sigmaa": 0.2}"#).is_err());
+}
+
+#[test]
+fn wrong_widths_and_nan_inputs_are_errors() {
+    let mut agent = Cacla::new(2, 1, &small_config(), 5).unwrap();
+    let err = agent
+        .learn(&Transition {
+            obs: &[0.0; 3],
+            action: &[0.0],
+            reward: 0.0,
+            next_obs: &[0.0; 2],
+            terminal: false,
+        })
+        .unwrap_err();
+    assert!(matches!(
+        err,
+        AgentError::Dimension {
+            what: "obs",
+            expected: 2,
+            got: 3
+        }
+    ));
+    let err = agent
+        .learn(&Transition {
+            obs: &[0.0, f32::NAN],
+            action: &[0.0],
+            reward: 0.0,
+            next_obs: &[0.0; 2],
+            terminal: false,
+        })
+        .unwrap_err();
+    assert!(matches!(err, AgentError::NonFiniteInput("obs")));
+}

@@ -1,0 +1,199 @@
+//! ICAC tests: learning progress (positive while the error falls, ~0 when flat, exact on a
+//! hand example), forward models learning online inside the agent, the intrinsic reward
+//! reaching the critic, and configuration validation.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use sfa_icac::agent::{
+    Agent, CaclaConfig, Icac, IcacConfig, ItmConfig, LearningProgress, Transition,
+};
+
+#[test]
+fn learning_progress_hand_example() {
+    // windows: 2 errors, 3 averages
+    let mut lp = LearningProgress::new(2, 3);
+    assert_eq!(lp.push(4.0), 0.0); // one average: no progress yet
+                                   // errors [4, 2] -> averages [4, 3]: (4 - 3) / 4
+    approx::assert_abs_diff_eq!(lp.push(2.0), 0.25, epsilon = 1e-7);
+    // errors [2, 0] -> averages [4, 3, 1]: (4 - 1) / 4
+    approx::assert_abs_diff_eq!(lp.push(0.0), 0.75, epsilon = 1e-7);
+    // errors [0, 0] -> averages [3, 1, 0]: (3 - 0) / 3
+    approx::assert_abs_diff_eq!(lp.push(0.0), 1.0, epsilon = 1e-7);
+    // errors [0, 0] -> averages [1, 0, 0]: (1 - 0) / 1
+    approx::assert_abs_diff_eq!(lp.push(0.0), 1.0, epsilon = 1e-7);
+    // averages [0, 0, 0]: the guarded division gives 0
+    assert_eq!(lp.push(0.0), 0.0);
+}
+
+#[test]
+fn learning_progress_positive_while_error_falls_and_zero_when_flat() {
+    let mut lp = LearningProgress::new(40, 20);
+    let mut falling = Vec::new();
+    for k in 0..300 {
+        falling.push(lp.push(2.0 * (-(k as f32) / 80.0).exp()));
+    }
+    assert!(
+        falling[60..].iter().all(|&p| p > 0.01),
+        "LP while the error falls"
+    );
+    let mut flat = 0.0f32;
+    for _ in 0..200 {
+        flat = lp.push(0.3);
+    }
+    assert!(flat.abs() < 1e-6, "flat error: LP = {flat}");
+    let mut rising = 0.0;
+    for k in 0..100 {
+        rising = lp.push(0.3 + 0.01 * k as f32);
+    }
+    assert!(rising < -0.01, "rising error: LP = {rising}");
+}
+
+/// A 2-D point moved by the action; observation = state (2) + goal (1).
+fn run_icac(agent: &mut Icac, steps: usize, seed: u64) -> Vec<(f32, f32, usize)> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut s = [0.0f32; 2];
+    let goal = 0.5f32;
+    let mut out = Vec::new();
+    for k in 0..steps {
+        if k % 100 == 0 {
+            s = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
+        }
+        let obs = [s[0], s[1], goal];
+        let mut a = [0.0f32; 2];
+        agent.act(&obs, &mut a);
+        let next_s = [
+            (s[0] + 0.2 * a[0]).clamp(-2.0, 2.0),
+            (s[1] + 0.2 * a[1]).clamp(-2.0, 2.0),
+        ];
+        let next = [next_s[0], next_s[1], goal];
+        let info = agent
+            .learn(&Transition {
+                obs: &obs,
+                action: &a,
+                reward: -((next_s[0] - goal).abs()),
+                next_obs: &next,
+                terminal: false,
+            })
+            .unwrap();
+        out.push((info.prediction_error, info.intrinsic, info.itm_nodes));
+        s = next_s;
+    }
+    out
+}
+
+fn small_icac(seed: u64) -> Icac {
+    let cacla = CaclaConfig {
+        batch_size: 16,
+        replay_capacity: 5000,
+        ..CaclaConfig::default()
+    };
+    let itm = ItmConfig {
+        e_max: 0.5,
+        ..ItmConfig::default()
+    };
+    let icac = IcacConfig {
+        predictor_lr: 0.05,
+        ..IcacConfig::default()
+    };
+    Icac::new(3, 2, 2, &cacla, &itm, &icac, seed).unwrap()
+}
+
+#[test]
+fn forward_models_learn_online_and_map_grows() {
+    let mut agent = small_icac(3);
+    let log = run_icac(&mut agent, 4000, 1);
+    let mean = |r: &[(f32, f32, usize)]| r.iter().map(|x| x.0).sum::<f32>() / r.len() as f32;
+    let (early, late) = (mean(&log[..200]), mean(&log[3800..]));
+    assert!(late < 0.5 * early, "prediction error {early} -> {late}");
+    let nodes = log.last().unwrap().2;
+    assert!(nodes >= 4, "{nodes} ITM nodes");
+    assert_eq!(nodes, agent.itm().len());
+    // every node has its own forward model with the right shape
+    for id in agent.itm().node_ids() {
+        assert_eq!(agent.predictor(id).unwrap().sizes(), &[4, 20, 2]);
+    }
+    // the intrinsic reward is not constant and was fed to the learner
+    let ints: Vec<f32> = log.iter().map(|x| x.1).collect();
+    assert!(ints.iter().any(|&v| v > 0.0));
+    assert!(ints.windows(2).any(|w| w[0] != w[1]));
+    let replay = agent.cacla().replay();
+    let last = replay.get(replay.len() - 1).unwrap();
+    let s_next = last.next_obs;
+    let ext = -((s_next[0] - 0.5).abs());
+    approx::assert_abs_diff_eq!(last.reward, ext + log.last().unwrap().1, epsilon = 1e-6);
+}
+
+#[test]
+fn zero_intrinsic_weights_make_icac_equal_to_cacla() {
+    // with w_lp = w_per = 0 the learner sees the external reward only: same critic as CACLA
+    let cacla_cfg = CaclaConfig {
+        batch_size: 8,
+        replay_capacity: 1000,
+        ..CaclaConfig::default()
+    };
+    let icac_cfg = IcacConfig {
+        w_lp: 0.0,
+        w_per: 0.0,
+        ..IcacConfig::default()
+    };
+    let mut icac = Icac::new(3, 2, 2, &cacla_cfg, &ItmConfig::default(), &icac_cfg, 9).unwrap();
+    let mut cacla = sfa_icac::agent::Cacla::new(3, 2, &cacla_cfg, 9).unwrap();
+    for k in 0..50 {
+        let x = k as f32 * 0.01;
+        let (obs, next) = ([x, -x, 0.3], [x + 0.01, -x, 0.3]);
+        let mut a1 = [0.0f32; 2];
+        let mut a2 = [0.0f32; 2];
+        icac.act(&obs, &mut a1);
+        cacla.act(&obs, &mut a2);
+        assert_eq!(a1, a2);
+        let t = Transition {
+            obs: &obs,
+            action: &a1,
+            reward: -x,
+            next_obs: &next,
+            terminal: false,
+        };
+        let i1 = icac.learn(&t).unwrap();
+        let i2 = cacla.learn(&t).unwrap();
+        assert_eq!(i1.td_error.to_bits(), i2.td_error.to_bits());
+    }
+    assert_eq!(icac.cacla().critic().params(), cacla.critic().params());
+}
+
+#[test]
+fn icac_config_validation() {
+    let bad = IcacConfig {
+        w_per: -1.0,
+        ..IcacConfig::default()
+    };
+    assert_eq!(
+        bad.validate().unwrap_err(),
+        "w_per = -1: expected a number >= 0"
+    );
+    let bad = IcacConfig {
+        average_window: 1,
+        ..IcacConfig::default()
+    };
+    assert!(bad
+        .validate()
+        .unwrap_err()
+        .starts_with("average_window = 1"));
+    let bad = ItmConfig {
+        e_max: 0.0,
+        ..ItmConfig::default()
+    };
+    assert_eq!(
+        bad.validate().unwrap_err(),
+        "e_max = 0: expected a number > 0"
+    );
+    assert!(Icac::new(
+        19,
+        3,
+        20,
+        &CaclaConfig::default(),
+        &ItmConfig::default(),
+        &IcacConfig::default(),
+        0
+    )
+    .is_err());
+}

@@ -1,0 +1,90 @@
+//! Agent kinds and the factory: parsing/printing names, `needs_observation`, random actions.
+
+use sfa_icac::agent::{
+    build_agent, Agent, AgentError, AgentKind, CaclaConfig, IcacConfig, ItmConfig, Transition,
+};
+
+#[test]
+fn kinds_parse_and_print() {
+    for kind in AgentKind::ALL {
+        assert_eq!(kind.to_string().parse::<AgentKind>().unwrap(), kind);
+    }
+    assert_eq!("ICAC".parse::<AgentKind>().unwrap(), AgentKind::Icac);
+    let err = "ddpg".parse::<AgentKind>().unwrap_err();
+    assert!(matches!(err, AgentError::UnknownAgent(_)));
+    assert_eq!(
+        err.to_string(),
+        "unknown agent `ddpg`: expected one of random, cacla, icac"
+    );
+}
+
+#[test]
+fn factory_builds_each_kind() {
+    let (c, i, ic) = (
+        CaclaConfig {
+            batch_size: 4,
+            ..CaclaConfig::default()
+        },
+        ItmConfig::default(),
+        IcacConfig::default(),
+    );
+    for kind in AgentKind::ALL {
+        let mut agent = build_agent(kind, 19, 3, 16, &c, &i, &ic, 1).unwrap();
+        assert_eq!(agent.name(), kind.to_string());
+        assert_eq!(agent.needs_observation(), kind != AgentKind::Random);
+        let obs = [0.1f32; 19];
+        let mut a = [0.0f32; 3];
+        agent.act(&obs, &mut a);
+        assert!(a.iter().all(|v| (-1.0..=1.0).contains(v)));
+        let info = agent
+            .learn(&Transition {
+                obs: &obs,
+                action: &a,
+                reward: -1.0,
+                next_obs: &obs,
+                terminal: false,
+            })
+            .unwrap();
+        if kind == AgentKind::Icac {
+            assert_eq!(info.itm_nodes, 1);
+        }
+    }
+    let bad = CaclaConfig {
+        sigma: -0.3,
+        ..CaclaConfig::default()
+    };
+    let err = build_agent(AgentKind::Cacla, 19, 3, 16, &bad, &i, &ic, 1).unwrap_err();
+    assert_eq!(
+        err.to_string(),
+        "invalid configuration: sigma = -0.3: expected a number > 0"
+    );
+}
+
+#[test]
+fn random_actions_are_uniform_in_the_box() {
+    let mut agent = build_agent(
+        AgentKind::Random,
+        0,
+        3,
+        0,
+        &CaclaConfig::default(),
+        &ItmConfig::default(),
+        &IcacConfig::default(),
+        5,
+    )
+    .unwrap();
+    let mut a = [0.0f32; 3];
+    let (mut sum, mut below, n) = (0.0f64, 0usize, 30_000);
+    for _ in 0..n {
+        agent.act(&[], &mut a);
+        for &v in &a {
+            assert!((-1.0..=1.0).contains(&v));
+            sum += v as f64;
+            below += (v < -0.5) as usize;
+        }
+    }
+    let mean = sum / (3 * n) as f64;
+    let frac = below as f64 / (3 * n) as f64;
+    assert!(mean.abs() < 0.02, "mean {mean}");
+    assert!((frac - 0.25).abs() < 0.01, "P(a < -0.5) = {frac}");
+}

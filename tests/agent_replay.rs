@@ -1,0 +1,97 @@
+//! Replay buffer tests: only the most recent N transitions are kept, oldest first; sampling
+//! draws only stored transitions into a feature-major minibatch.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use sfa_icac::agent::{MiniBatch, ReplayBuffer, Transition};
+
+fn push(buf: &mut ReplayBuffer, i: usize) {
+    let v = i as f32;
+    buf.push(&Transition {
+        obs: &[v, v + 0.5],
+        action: &[-v],
+        reward: v,
+        next_obs: &[v + 1.0, v + 1.5],
+        terminal: i % 3 == 0,
+    })
+    .unwrap();
+}
+
+#[test]
+fn keeps_only_the_most_recent_n() {
+    let mut buf = ReplayBuffer::new(2, 1, 5).unwrap();
+    for i in 0..3 {
+        push(&mut buf, i);
+    }
+    assert_eq!(buf.len(), 3);
+    assert_eq!(buf.get(0).unwrap().reward, 0.0);
+    for i in 3..13 {
+        push(&mut buf, i);
+    }
+    assert_eq!(buf.len(), 5);
+    assert_eq!(buf.capacity(), 5);
+    let kept: Vec<f32> = (0..5).map(|k| buf.get(k).unwrap().reward).collect();
+    assert_eq!(kept, vec![8.0, 9.0, 10.0, 11.0, 12.0]);
+    assert!(buf.get(5).is_none());
+    let t = buf.get(4).unwrap();
+    assert_eq!(t.obs, &[12.0, 12.5]);
+    assert_eq!(t.action, &[-12.0]);
+    assert_eq!(t.next_obs, &[13.0, 13.5]);
+    assert!(t.terminal);
+    assert!(!buf.get(3).unwrap().terminal);
+}
+
+#[test]
+fn sampling_draws_only_stored_transitions() {
+    let mut buf = ReplayBuffer::new(2, 1, 100).unwrap();
+    for i in 0..250 {
+        push(&mut buf, i);
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let mut mb = MiniBatch::with_capacity(2, 1, 64);
+    buf.sample(64, &mut rng, &mut mb);
+    assert_eq!(mb.len, 64);
+    let mut distinct = std::collections::HashSet::new();
+    for b in 0..64 {
+        let r = mb.rewards[b];
+        assert!(
+            (150.0..250.0).contains(&r),
+            "sampled an overwritten transition {r}"
+        );
+        // feature-major rows stay consistent with each other
+        assert_eq!(mb.obs[b], r);
+        assert_eq!(mb.obs[64 + b], r + 0.5);
+        assert_eq!(mb.next_obs[b], r + 1.0);
+        assert_eq!(mb.actions[b], -r);
+        assert_eq!(
+            mb.terminals[b],
+            if (r as usize) % 3 == 0 { 1.0 } else { 0.0 }
+        );
+        distinct.insert(r as usize);
+    }
+    assert!(distinct.len() > 30);
+    // fewer stored than the batch: every stored transition once
+    let mut small = ReplayBuffer::new(2, 1, 50).unwrap();
+    for i in 0..7 {
+        push(&mut small, i);
+    }
+    small.sample(64, &mut rng, &mut mb);
+    assert_eq!(mb.len, 7);
+    assert_eq!(mb.rewards, vec![0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
+}
+
+#[test]
+fn wrong_widths_are_rejected() {
+    let mut buf = ReplayBuffer::new(2, 1, 5).unwrap();
+    let err = buf
+        .push(&Transition {
+            obs: &[0.0],
+            action: &[0.0],
+            reward: 0.0,
+            next_obs: &[0.0, 0.0],
+            terminal: false,
+        })
+        .unwrap_err();
+    assert!(err.to_string().contains("expected 2"), "{err}");
+    assert!(ReplayBuffer::new(2, 1, 0).is_err());
+}

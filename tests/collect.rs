@@ -1,0 +1,109 @@
+//! `collect` end to end through the library: frames, arm states, determinism, metadata.
+
+use sfa_icac::collect::collect;
+use sfa_icac::config::Config;
+use sfa_icac::log::{read_frames, LogFile};
+use sfa_icac::render::Renderer;
+use std::sync::atomic::AtomicBool;
+
+fn small_config(steps: usize, seed: u64) -> Config {
+    let mut cfg = Config::default();
+    cfg.collect.steps = steps;
+    cfg.seed = seed;
+    cfg
+}
+
+fn run(cfg: &Config, path: &std::path::Path) -> sfa_icac::collect::CollectSummary {
+    let mut r = Renderer::new(&cfg.render).expect("an adapter (run scripts/setup.sh)");
+    let stop = AtomicBool::new(false);
+    collect(
+        cfg,
+        path,
+        &mut r,
+        "test",
+        &stop,
+        &indicatif::ProgressBar::hidden(),
+    )
+    .unwrap()
+}
+
+#[test]
+fn collected_file_has_n_frames_and_small_joint_steps() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("f.mcap");
+    let n = 300;
+    let s = run(&small_config(n, 5), &path);
+    assert_eq!(s.frames, n);
+    assert!(s.complete);
+    let log = read_frames(&path).unwrap();
+    assert_eq!(log.len(), n);
+    assert_eq!((log.width, log.height), (64, 64));
+    assert_eq!(log.pixels.len(), n * 64 * 64);
+    assert!(log.complete());
+    assert_eq!(log.metadata["seed"], "5");
+    assert!(log.metadata.contains_key("git_revision"));
+    assert!(log.metadata["config"].contains("[collect]"));
+    let one_deg = 1f32.to_radians();
+    let tol = 0.1f32.to_radians();
+    let mut moved = 0.0f32;
+    for w in log.states.windows(2) {
+        for k in 0..3 {
+            // Commanded steps are at most 1 degree; measured angles follow within the settle tolerance.
+            assert!((w[1].target[k] - w[0].target[k]).abs() <= one_deg + 1e-6);
+            assert!((w[1].joints[k] - w[1].target[k]).abs() <= tol);
+            assert!((w[1].joints[k] - w[0].joints[k]).abs() <= one_deg + 2.0 * tol);
+            moved += (w[1].joints[k] - w[0].joints[k]).abs();
+        }
+        assert!(
+            w[1].time > w[0].time,
+            "log time is simulation time and must increase"
+        );
+    }
+    assert!(moved > 10.0 * one_deg, "the walk barely moved: {moved}");
+    // Frames change as the arm moves.
+    assert_ne!(&log.pixels[..4096], &log.pixels[(n - 1) * 4096..]);
+}
+
+#[test]
+fn same_seed_gives_byte_identical_messages() {
+    let dir = tempfile::tempdir().unwrap();
+    let messages = |name: &str, seed: u64| {
+        let path = dir.path().join(name);
+        run(&small_config(150, seed), &path);
+        let f = LogFile::open(&path).unwrap();
+        let mut all = Vec::new();
+        f.for_each_message(|topic, t, data| {
+            all.push((topic.to_string(), t, data.to_vec()));
+            Ok(())
+        })
+        .unwrap();
+        all
+    };
+    let a = messages("a.mcap", 9);
+    let b = messages("b.mcap", 9);
+    let c = messages("c.mcap", 10);
+    assert_eq!(a.len(), 300);
+    assert!(a == b, "same seed, different messages");
+    assert!(a != c, "different seeds gave the same walk");
+}
+
+#[test]
+fn interrupted_collect_closes_the_file_and_says_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("i.mcap");
+    let cfg = small_config(10_000, 1);
+    let mut r = Renderer::new(&cfg.render).unwrap();
+    let stop = AtomicBool::new(true);
+    let s = collect(
+        &cfg,
+        &path,
+        &mut r,
+        "test",
+        &stop,
+        &indicatif::ProgressBar::hidden(),
+    )
+    .unwrap();
+    assert!(!s.complete);
+    let f = LogFile::open(&path).unwrap();
+    assert_eq!(f.metadata().unwrap()["complete"], "false");
+}

@@ -1,0 +1,43 @@
+//! The goal is never drawn: two different goals at the same joints give identical frames, and
+//! different joints give different frames.
+
+use sfa_icac::config::Config;
+use sfa_icac::env::ReachEnv;
+use sfa_icac::render::{arm::arm_boxes, Renderer};
+use sfa_icac::task::RewardKind;
+
+#[test]
+fn goals_are_invisible_and_joints_are_not() {
+    let cfg = Config::default();
+    let mut r = Renderer::new(&cfg.render).expect("an adapter (run scripts/setup.sh)");
+    let frame = |r: &mut Renderer, env: &ReachEnv| {
+        let mut px = vec![0u8; 64 * 64];
+        r.render_one(&arm_boxes(&cfg.arm, env.joints()), &mut px)
+            .unwrap();
+        px
+    };
+    // Same seed for the arm's moves, different goal streams: same joints, other goals.
+    let mut a = ReachEnv::new(&cfg, RewardKind::Sparse, 1).unwrap();
+    let mut b = ReachEnv::new(&cfg, RewardKind::Sparse, 2).unwrap();
+    a.reset().unwrap();
+    b.reset().unwrap();
+    assert_ne!(a.goal(), b.goal());
+    for step in 0..20 {
+        let act = [0.5, -0.3 + 0.05 * step as f32, 0.2];
+        a.step(&act).unwrap();
+        b.step(&act).unwrap();
+    }
+    assert_eq!(a.joints(), b.joints());
+    assert_eq!(
+        frame(&mut r, &a),
+        frame(&mut r, &b),
+        "the goal leaked into the frame"
+    );
+    let before = frame(&mut r, &a);
+    a.step(&[-1.0, 0.0, 0.0]).unwrap();
+    assert_ne!(
+        before,
+        frame(&mut r, &a),
+        "moving the base did not change the frame"
+    );
+}

@@ -1,0 +1,299 @@
+//! Integration tests of the hierarchical network: training on synthetic moving-blob frames,
+//! both weight-sharing settings, the field wiring (against a naive reference and by
+//! locality), batch vs single-frame evaluation, and the input errors.
+
+use nalgebra::DMatrix;
+use sfa_icac::sfa::expand::expand_into;
+use sfa_icac::sfa::metrics::linear_readout_r2;
+use sfa_icac::sfa::synth::{moving_blob, SynthFrames};
+use sfa_icac::sfa::{
+    train, Frames, LayerConfig, NoiseMode, SfaConfig, SfaError, SfaForward, SfaNetwork,
+};
+
+/// 16x16 input, 3x3 nodes of 8x8 fields (stride 4), then one node over all of them.
+fn small_cfg(shared: bool) -> SfaConfig {
+    SfaConfig {
+        input_width: 16,
+        input_height: 16,
+        layers: vec![
+            LayerConfig {
+                field: 8,
+                stride: 4,
+                reduce_dim: 12,
+                out_dim: 12,
+                share_weights: shared,
+            },
+            LayerConfig {
+                field: 3,
+                stride: 1,
+                reduce_dim: 16,
+                out_dim: 6,
+                share_weights: shared,
+            },
+        ],
+        chunk_frames: 700,
+        ..SfaConfig::default()
+    }
+}
+
+fn features(net: &SfaNetwork, data: &SynthFrames) -> Vec<f32> {
+    let mut out = vec![0.0; data.len() * net.output_dim()];
+    net.forward_batch(&data.pixels, &mut out).unwrap();
+    out
+}
+
+fn to_mat(v: &[f32], dim: usize) -> DMatrix<f64> {
+    DMatrix::from_fn(v.len() / dim, dim, |i, j| v[i * dim + j] as f64)
+}
+
+fn check_blob_readout(shared: bool) {
+    let train_data = moving_blob(16, 16, &[1500, 1500], 11);
+    let test_data = moving_blob(16, 16, &[1500], 12);
+    let cfg = small_cfg(shared);
+    let (net, report) = train(&cfg, &train_data.frames(), 3, false).unwrap();
+    assert_eq!(net.output_dim(), 6);
+    assert_eq!(report.layers.len(), 2);
+    assert_eq!(report.layers[0].distinct_nodes, if shared { 1 } else { 9 });
+    for l in &report.layers {
+        for d in &l.delta {
+            assert!(d.windows(2).all(|w| w[0] <= w[1]), "Delta ascending: {d:?}");
+        }
+    }
+    assert!(report.output_delta.iter().all(|d| d.is_finite()));
+    let ftr = features(&net, &train_data);
+    let fte = features(&net, &test_data);
+    assert!(ftr.iter().chain(&fte).all(|v| v.is_finite()));
+    // the slowest features recover the blob position on held-out frames
+    let r2 = linear_readout_r2(
+        &to_mat(&ftr, 6),
+        &to_mat(
+            &train_data
+                .latents
+                .iter()
+                .map(|&v| v as f32)
+                .collect::<Vec<_>>(),
+            2,
+        ),
+        &to_mat(&fte, 6),
+        &to_mat(
+            &test_data
+                .latents
+                .iter()
+                .map(|&v| v as f32)
+                .collect::<Vec<_>>(),
+            2,
+        ),
+    )
+    .unwrap();
+    eprintln!("share_weights = {shared}: held-out R^2 of blob (x, y) = {r2:?}");
+    assert!(
+        r2.iter().all(|&r| r > 0.95),
+        "held-out R^2 of blob (x, y): {r2:?}"
+    );
+}
+
+#[test]
+fn shared_network_recovers_blob_position() {
+    check_blob_readout(true);
+}
+
+#[test]
+fn unshared_network_recovers_blob_position() {
+    check_blob_readout(false);
+}
+
+/// Naive reference forward pass with explicit (y, x, channel) indexing.
+fn reference_forward(net: &SfaNetwork, frame: &[u8]) -> Vec<Vec<f32>> {
+    let cfg = net.config();
+    let mut grid: Vec<f32> = frame.iter().map(|&p| p as f32 / 255.0).collect();
+    let mut outs = Vec::new();
+    for (l, g) in net.geometry().iter().enumerate() {
+        let mut out = vec![0.0f32; g.positions() * g.out_dim];
+        for py in 0..g.nodes_y {
+            for px in 0..g.nodes_x {
+                let p = py * g.nodes_x + px;
+                let node = &net.layer_nodes(l)[if g.share_weights { 0 } else { p }];
+                let mut x = Vec::new();
+                for dy in 0..g.field {
+                    for dx in 0..g.field {
+                        let (yy, xx) = (py * g.stride + dy, px * g.stride + dx);
+                        for c in 0..g.in_ch {
+                            x.push(grid[(yy * g.in_w + xx) * g.in_ch + c]);
+                        }
+                    }
+                }
+                let lin = |w: &DMatrix<f32>, b: &nalgebra::DVector<f32>, v: &[f32]| -> Vec<f32> {
+                    (0..w.nrows())
+                        .map(|r| b[r] + (0..w.ncols()).map(|k| w[(r, k)] * v[k]).sum::<f32>())
+                        .collect()
+                };
+                let y1 = lin(&node.stage1.w, &node.stage1.b, &x);
+                let mut e = vec![0.0; node.stage2.w.ncols()];
+                expand_into(&y1, &mut e);
+                let y = lin(&node.stage2.w, &node.stage2.b, &e);
+                for (k, v) in y.into_iter().enumerate() {
+                    out[p * g.out_dim + k] = cfg.clip.map_or(v, |c| v.clamp(-c, c));
+                }
+            }
+        }
+        outs.push(out.clone());
+        grid = out;
+    }
+    outs
+}
+
+#[test]
+fn wiring_matches_naive_reference_and_is_local() {
+    for shared in [true, false] {
+        // non-square input: 20 x 12 -> 4 x 2 layer-1 nodes, catches swapped x / y
+        let cfg = SfaConfig {
+            input_width: 20,
+            input_height: 12,
+            layers: vec![
+                LayerConfig {
+                    field: 8,
+                    stride: 4,
+                    reduce_dim: 6,
+                    out_dim: 5,
+                    share_weights: shared,
+                },
+                LayerConfig {
+                    field: 2,
+                    stride: 2,
+                    reduce_dim: 7,
+                    out_dim: 4,
+                    share_weights: shared,
+                },
+            ],
+            ..SfaConfig::default()
+        };
+        let net = SfaNetwork::with_random_weights(&cfg, 5).unwrap();
+        let data = moving_blob(20, 12, &[3], 9);
+        let mut fw = SfaForward::new(&net);
+        let mut out = vec![0.0; net.output_dim()];
+        let frame = &data.pixels[..240];
+        fw.forward(&net, frame, &mut out);
+        let reference = reference_forward(&net, frame);
+        for (l, r) in reference.iter().enumerate() {
+            for (a, b) in fw.layer_output(l).iter().zip(r) {
+                assert!(
+                    (a - b).abs() < 1e-4,
+                    "layer {l} shared {shared}: {a} vs {b}"
+                );
+            }
+        }
+        assert_eq!(&out[..], fw.layer_output(1));
+        // a pixel at (x = 17, y = 2) lies only in the field of layer-1 node (px 3, py 0)
+        let before = fw.layer_output(0).to_vec();
+        let mut f2 = frame.to_vec();
+        f2[2 * 20 + 17] = f2[2 * 20 + 17].wrapping_add(100);
+        fw.forward(&net, &f2, &mut out);
+        let after = fw.layer_output(0);
+        for p in 0..8 {
+            let changed = (0..5).any(|k| before[p * 5 + k] != after[p * 5 + k]);
+            assert_eq!(
+                changed,
+                p == 3,
+                "node {p} changed = {changed} (shared {shared})"
+            );
+        }
+    }
+}
+
+#[test]
+fn batch_equals_single_frame() {
+    for shared in [true, false] {
+        let net = SfaNetwork::with_random_weights(&small_cfg(shared), 1).unwrap();
+        let data = moving_blob(16, 16, &[50], 2);
+        let batch = features(&net, &data);
+        let mut fw = SfaForward::new(&net);
+        let mut out = vec![0.0; 6];
+        for i in 0..50 {
+            fw.forward(&net, &data.pixels[i * 256..(i + 1) * 256], &mut out);
+            for k in 0..6 {
+                assert!((out[k] - batch[i * 6 + k]).abs() < 1e-5);
+            }
+        }
+    }
+}
+
+#[test]
+fn sampled_noise_mode_trains() {
+    let data = moving_blob(16, 16, &[800], 4);
+    let cfg = SfaConfig {
+        noise_mode: NoiseMode::Sampled,
+        ..small_cfg(true)
+    };
+    let (net, report) = train(&cfg, &data.frames(), 1, false).unwrap();
+    let (net2, _) = train(&cfg, &data.frames(), 1, false).unwrap();
+    assert_eq!(net, net2, "sampled noise is deterministic for a seed");
+    assert!(features(&net, &data).iter().all(|v| v.is_finite()));
+    assert!(report.output_delta.iter().all(|d| d.is_finite()));
+}
+
+#[test]
+fn uniform_floor_is_rank_deficient_but_finite() {
+    // unshared 3x3 nodes: nodes of the bottom row see mostly the uniform floor
+    let mut data = moving_blob(16, 16, &[1200], 6);
+    // make the top-left 8x8 field constant: a node with no signal at all
+    for f in 0..data.len() {
+        for r in 0..8 {
+            for c in 0..8 {
+                data.pixels[f * 256 + r * 16 + c] = 20;
+            }
+        }
+    }
+    let (net, report) = train(&small_cfg(false), &data.frames(), 0, false).unwrap();
+    let d = &report.layers[0].stage1_dropped;
+    assert_eq!(d.per_node.len(), 9);
+    assert_eq!(d.per_node[0], 64, "constant field: every direction dropped");
+    assert!(d.max > 0 && d.min < 64);
+    assert!(report.layers[0].missing_outputs >= 12);
+    assert!(features(&net, &data).iter().all(|v| v.is_finite()));
+}
+
+#[test]
+fn input_errors_are_clear() {
+    let data = moving_blob(16, 16, &[30], 1);
+    // wrong frame size
+    let f = Frames {
+        width: 15,
+        ..data.frames()
+    };
+    let e = train(&small_cfg(true), &f, 0, false).unwrap_err();
+    assert!(matches!(e, SfaError::InputSize { .. }), "{e}");
+    assert!(e.to_string().contains("15x16"), "{e}");
+    // pixel count does not match sequence lengths
+    let f = Frames {
+        sequence_lengths: &[31],
+        ..data.frames()
+    };
+    let e = train(&small_cfg(true), &f, 0, false).unwrap_err();
+    assert!(e.to_string().contains("expected"), "{e}");
+    // too few samples: unshared layer-1 nodes have 64 inputs but only 30 frames
+    let e = train(&small_cfg(false), &data.frames(), 0, false).unwrap_err();
+    match &e {
+        SfaError::TooFewSamples {
+            layer,
+            dim,
+            samples,
+        } => assert_eq!((*layer, *dim, *samples), (0, 64, 30)),
+        other => panic!("wrong error {other}"),
+    }
+    assert!(e.to_string().contains("layer 0") && e.to_string().contains("64"));
+    // invalid config
+    let mut cfg = small_cfg(true);
+    cfg.layers[0].stride = 3;
+    let e = train(&cfg, &data.frames(), 0, false).unwrap_err();
+    assert!(e.to_string().contains("layers[0].stride = 3"), "{e}");
+    // forward_batch with a partial frame
+    let net = SfaNetwork::with_random_weights(&small_cfg(true), 0).unwrap();
+    let mut out = vec![0.0; 6];
+    assert!(net.forward_batch(&data.pixels[..300], &mut out).is_err());
+    assert!(net.check_input(16, 16).is_ok());
+    let e = net.check_input(64, 64).unwrap_err();
+    assert!(
+        e.to_string().contains("64x64") && e.to_string().contains("16x16"),
+        "{e}"
+    );
+}
