@@ -1,6 +1,8 @@
 //! collect: the paper's random walk (Sec. 4) that makes the SFA training frames. Each step every
 //! joint moves by a uniform random change of at most `max_delta_deg`, clamped to the joint box;
-//! the settled arm is rendered and both frame and arm state are logged to MCAP.
+//! the settled arm is rendered and both frame and arm state are logged to MCAP. Every
+//! `restart_every` steps the walk restarts from a uniformly random configuration (a new
+//! `segment`; the move there is not logged), so that the frames cover the whole joint box.
 //!
 //! Frames are rendered in batches (one atlas per submit, see `render`), so physics, rendering and
 //! logging interleave in blocks of `render.batch` steps.
@@ -71,6 +73,7 @@ pub fn collect(
     let mut pixels = vec![0u8; batch * frame_len];
     let start = Instant::now();
     let mut done = 0usize;
+    let mut segment = 0u64;
     let mut complete = true;
     progress.set_length(steps as u64);
     for step in 0..steps {
@@ -78,13 +81,21 @@ pub fn collect(
             complete = false;
             break;
         }
-        if step > 0 {
+        let restart = cfg.collect.restart_every > 0 && step % cfg.collect.restart_every == 0;
+        if restart {
+            if step > 0 {
+                segment += 1;
+            }
+            arm.reset_to(crate::task::random_joints(&mut rng))
+                .context("physics reset")?;
+        } else if step > 0 {
             let delta = [0; 3].map(|_| rng.random_range(-max_delta..=max_delta));
             arm.step(delta).context("physics step")?;
         }
         let q = arm.joints();
         states.push(ArmState {
             step: step as u64,
+            segment,
             time: arm.time(),
             joints: q,
             target: arm.target(),

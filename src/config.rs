@@ -52,6 +52,13 @@ pub struct CollectConfig {
     /// Each step every joint moves by a uniform random change of at most this many degrees.
     /// 1.0 (paper Sec. 4: "max of 1 degree per joint").
     pub max_delta_deg: f32,
+    /// The walk restarts from a uniformly random configuration every this many steps (0 = one
+    /// walk, the paper's literal reading). 500: a single 50K walk of <= 1-degree steps covers only
+    /// part of the joint box (measured: the shoulder never went below -33 degrees, and a held-out
+    /// walk with another seed lay mostly outside it), so the features could not generalise to the
+    /// states the agent visits. 100 walks of 500 steps from random starts cover the box; SFA never
+    /// takes a time derivative across a restart (each walk is its own sequence).
+    pub restart_every: usize,
     /// Steps of the held-out walk `reproduce` collects (another seed) to check the features.
     /// 10,000: enough for stable slowness and readout figures, a fifth of the training cost.
     pub heldout_steps: usize,
@@ -62,6 +69,7 @@ impl Default for CollectConfig {
         Self {
             steps: 50_000,
             max_delta_deg: 1.0,
+            restart_every: 500,
             heldout_steps: 10_000,
         }
     }
@@ -82,12 +90,76 @@ impl CollectConfig {
                 self.max_delta_deg
             ));
         }
+        if self.restart_every == 1 {
+            return Err(
+                "restart_every = 1: expected 0 (never) or at least 2 steps per walk".into(),
+            );
+        }
         if !(1..=10_000_000).contains(&self.heldout_steps) {
             return Err(format!(
                 "heldout_steps = {}: expected an integer in [1, 10000000]",
                 self.heldout_steps
             ));
         }
+        Ok(())
+    }
+}
+
+/// One `train-agent` run: its size, what it logs, and the agents' hyper-parameters.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct AgentRunConfig {
+    /// Episodes per run. 1000 (paper Sec. 4: "for 1K episodes").
+    pub episodes: usize,
+    /// Frames of every k-th episode (and the first) are logged as `foxglove.RawImage` so a person
+    /// can watch the agent in Foxglove. 50: 20 episodes of a 1000-episode run, a few MB.
+    pub log_frames_every: usize,
+    /// Log every step on `/step` (joints, action, rewards, TD error). On: ~25 bytes per step
+    /// compressed, and it is what a researcher inspects when a run behaves oddly.
+    pub log_steps: bool,
+    /// Write a checkpoint every k episodes (and when interrupted). 100: a checkpoint holds the
+    /// replay buffer (up to ~170 MB at 1M transitions), so not too often.
+    pub checkpoint_every: usize,
+    /// Actor, critic and replay (paper Sec. 3-4).
+    pub cacla: crate::agent::CaclaConfig,
+    /// The ITM of ICAC's multi-predictor (paper Sec. 3).
+    pub itm: crate::agent::ItmConfig,
+    /// ICAC's predictors and intrinsic reward (paper Sec. 3).
+    pub icac: crate::agent::IcacConfig,
+}
+
+impl Default for AgentRunConfig {
+    fn default() -> Self {
+        Self {
+            episodes: 1000,
+            log_frames_every: 50,
+            log_steps: true,
+            checkpoint_every: 100,
+            cacla: Default::default(),
+            itm: Default::default(),
+            icac: Default::default(),
+        }
+    }
+}
+
+impl AgentRunConfig {
+    /// Checks every value is in its accepted range.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(1..=1_000_000).contains(&self.episodes) {
+            return Err(format!(
+                "episodes = {}: expected an integer in [1, 1000000]",
+                self.episodes
+            ));
+        }
+        if self.log_frames_every == 0 {
+            return Err("log_frames_every = 0: expected an integer >= 1".into());
+        }
+        if self.checkpoint_every == 0 {
+            return Err("checkpoint_every = 0: expected an integer >= 1".into());
+        }
+        self.cacla.validate().map_err(|e| format!("cacla.{e}"))?;
+        self.itm.validate().map_err(|e| format!("itm.{e}"))?;
+        self.icac.validate().map_err(|e| format!("icac.{e}"))?;
         Ok(())
     }
 }
@@ -111,6 +183,8 @@ pub struct Config {
     pub render: crate::render::RenderConfig,
     /// The hierarchical SFA network (paper Sec. 2).
     pub sfa: crate::sfa::SfaConfig,
+    /// The agents and their runs.
+    pub agent: AgentRunConfig,
 }
 
 impl Config {
@@ -154,6 +228,7 @@ impl Config {
         wrap("collect", self.collect.validate())?;
         wrap("render", self.render.validate())?;
         wrap("sfa", self.sfa.validate())?;
+        wrap("agent", self.agent.validate())?;
         if (self.sfa.input_width, self.sfa.input_height)
             != (self.render.width as usize, self.render.height as usize)
         {

@@ -6,6 +6,18 @@ use crate::config::Config;
 use crate::sim::{distance, Arm, SimError};
 use crate::task::{random_joints, sample_goal, RewardKind, StartPose, TaskConfig};
 use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// The environment's state between episodes (random streams and where the arm was commanded).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct EnvState {
+    /// Goal stream.
+    pub goal_rng: ChaCha8Rng,
+    /// Start-pose stream.
+    pub start_rng: ChaCha8Rng,
+    /// Commanded joints at the end of the last episode (the start under `start = "continue"`).
+    pub target: [f32; 3],
+}
 
 /// What one environment step returned.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -24,6 +36,7 @@ pub struct EnvStep {
 pub struct ReachEnv {
     arm: Arm,
     geom: crate::sim::ArmGeometry,
+    sim: crate::sim::SimConfig,
     task: TaskConfig,
     reward: RewardKind,
     goal: [f32; 3],
@@ -38,6 +51,7 @@ impl ReachEnv {
         Ok(Self {
             arm: Arm::new(&cfg.arm, &cfg.sim)?,
             geom: cfg.arm.clone(),
+            sim: cfg.sim.clone(),
             task: cfg.task.clone(),
             reward,
             goal: [0.0; 3],
@@ -49,20 +63,39 @@ impl ReachEnv {
 
     /// Starts an episode: a new uniformly random reachable goal, and the arm placed per
     /// `task.start`. Returns the goal.
+    ///
+    /// The physics is rebuilt at every episode start and driven to the start pose, so an
+    /// episode depends only on its start pose and its actions: a run resumed from a checkpoint
+    /// taken between episodes continues bit-identically.
     pub fn reset(&mut self) -> Result<[f32; 3], SimError> {
         self.goal = sample_goal(&self.geom, &mut self.goal_rng);
-        match self.task.start {
-            StartPose::Continue => {}
-            StartPose::Zero => {
-                self.arm.reset_to([0.0; 3])?;
-            }
-            StartPose::Random => {
-                let q = random_joints(&mut self.start_rng);
-                self.arm.reset_to(q)?;
-            }
-        }
+        let start = match self.task.start {
+            StartPose::Continue => self.arm.target(),
+            StartPose::Zero => [0.0; 3],
+            StartPose::Random => random_joints(&mut self.start_rng),
+        };
+        self.arm = Arm::new(&self.geom, &self.sim)?;
+        self.arm.reset_to(start)?;
         self.steps = 0;
         Ok(self.goal)
+    }
+
+    /// What a checkpoint between episodes must hold to continue bit-identically.
+    pub fn state(&self) -> EnvState {
+        EnvState {
+            goal_rng: self.goal_rng.clone(),
+            start_rng: self.start_rng.clone(),
+            target: self.arm.target(),
+        }
+    }
+
+    /// Restores [`ReachEnv::state`] (between episodes).
+    pub fn restore(&mut self, state: &EnvState) -> Result<(), SimError> {
+        self.goal_rng = state.goal_rng.clone();
+        self.start_rng = state.start_rng.clone();
+        self.arm = Arm::new(&self.geom, &self.sim)?;
+        self.arm.reset_to(state.target)?;
+        Ok(())
     }
 
     /// Applies an action in [-1, 1]^3 (scaled to `task.max_action_deg` per joint) and settles.

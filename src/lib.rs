@@ -22,4 +22,5 @@ pub mod seed;
 pub mod sfa;
 pub mod sim;
 pub mod task;
+pub mod train_agent;
 pub mod train_sfa;

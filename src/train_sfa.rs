@@ -135,7 +135,7 @@ pub fn train_sfa(
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
-    let lengths = [train_log.len()];
+    let lengths = train_log.sequence_lengths();
     let input = Frames {
         width: train_log.width,
         height: train_log.height,
@@ -156,7 +156,7 @@ pub fn train_sfa(
     let (delta_heldout, readout, scored_on) = match &held_log {
         Some(h) => {
             let feat = features(&net, h)?;
-            let d = metrics::delta_f32(&feat, dim, &[h.len()]);
+            let d = metrics::delta_f32(&feat, dim, &h.sequence_lengths());
             let r2 = metrics::linear_readout_r2(
                 &x_train,
                 &y_train,

@@ -32,7 +32,9 @@ fn collected_file_has_n_frames_and_small_joint_steps() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("f.mcap");
     let n = 300;
-    let s = run(&small_config(n, 5), &path);
+    let mut cfg = small_config(n, 5);
+    cfg.collect.restart_every = 100;
+    let s = run(&cfg, &path);
     assert_eq!(s.frames, n);
     assert!(s.complete);
     let log = read_frames(&path).unwrap();
@@ -46,7 +48,14 @@ fn collected_file_has_n_frames_and_small_joint_steps() {
     let one_deg = 1f32.to_radians();
     let tol = 0.1f32.to_radians();
     let mut moved = 0.0f32;
+    let lengths = log.sequence_lengths();
+    assert_eq!(lengths.iter().sum::<usize>(), n);
+    assert_eq!(lengths, vec![100, 100, 100], "three walks of 100 steps");
     for w in log.states.windows(2) {
+        if w[1].segment != w[0].segment {
+            assert_eq!(w[1].segment, w[0].segment + 1);
+            continue;
+        }
         for k in 0..3 {
             // Commanded steps are at most 1 degree; measured angles follow within the settle tolerance.
             assert!((w[1].target[k] - w[0].target[k]).abs() <= one_deg + 1e-6);

@@ -4,6 +4,7 @@
 
 mod collect;
 mod render;
+mod train_agent;
 mod train_sfa;
 
 use crate::config::Config;
@@ -57,6 +58,8 @@ enum Command {
     Render(render::RenderArgs),
     /// Train the hierarchical SFA network (paper Sec. 2) on collected frames.
     TrainSfa(train_sfa::TrainSfaArgs),
+    /// Train an agent (icac, cacla or random) on the reaching task, logging episodes to MCAP.
+    TrainAgent(train_agent::TrainAgentArgs),
 }
 
 /// Set by Ctrl-C; long loops poll it and close their outputs properly.
@@ -90,6 +93,7 @@ pub fn run() -> anyhow::Result<ExitCode> {
         Command::Collect(args) => collect::run(args),
         Command::Render(args) => render::run(args),
         Command::TrainSfa(args) => train_sfa::run(args),
+        Command::TrainAgent(args) => train_agent::run(args),
     }
 }
 

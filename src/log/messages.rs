@@ -52,6 +52,9 @@ pub const RAW_IMAGE_SCHEMA: &str = r#"{"title":"foxglove.RawImage","description"
 pub struct ArmState {
     /// Step index (0 = the start pose).
     pub step: u64,
+    /// Which walk of the collection this frame belongs to (walks restart from random poses
+    /// every `collect.restart_every` steps; time derivatives never cross a restart).
+    pub segment: u64,
     /// Simulated time in seconds.
     pub time: f64,
     /// Measured joint angles in radians.
@@ -63,7 +66,7 @@ pub struct ArmState {
 }
 
 /// JSON schema of [`ArmState`].
-pub const ARM_STATE_SCHEMA: &str = r#"{"title":"sfa_icac.ArmState","type":"object","properties":{"step":{"type":"integer","minimum":0},"time":{"type":"number","description":"simulated seconds"},"joints":{"type":"array","items":{"type":"number"},"minItems":3,"maxItems":3,"description":"joint angles, radians"},"target":{"type":"array","items":{"type":"number"},"minItems":3,"maxItems":3,"description":"commanded joint angles, radians"},"tip":{"type":"array","items":{"type":"number"},"minItems":3,"maxItems":3,"description":"gripper tip, metres, world frame (z up)"}}}"#;
+pub const ARM_STATE_SCHEMA: &str = r#"{"title":"sfa_icac.ArmState","type":"object","properties":{"step":{"type":"integer","minimum":0},"segment":{"type":"integer","minimum":0,"description":"walk index; derivatives never cross a change"},"time":{"type":"number","description":"simulated seconds"},"joints":{"type":"array","items":{"type":"number"},"minItems":3,"maxItems":3,"description":"joint angles, radians"},"target":{"type":"array","items":{"type":"number"},"minItems":3,"maxItems":3,"description":"commanded joint angles, radians"},"tip":{"type":"array","items":{"type":"number"},"minItems":3,"maxItems":3,"description":"gripper tip, metres, world frame (z up)"}}}"#;
 
 /// One finished episode of `train-agent` (topic `/episode`). `eval` builds Table 1 and the
 /// learning curves from these alone.

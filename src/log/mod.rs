@@ -356,6 +356,21 @@ impl FrameLog {
         self.states.is_empty()
     }
 
+    /// Lengths of the runs of equal `segment` (the separate walks), in order.
+    pub fn sequence_lengths(&self) -> Vec<usize> {
+        let mut out = Vec::new();
+        let mut prev = None;
+        for s in &self.states {
+            if prev == Some(s.segment) {
+                *out.last_mut().expect("non-empty") += 1;
+            } else {
+                out.push(1);
+                prev = Some(s.segment);
+            }
+        }
+        out
+    }
+
     /// Whether the run that wrote it finished (not interrupted).
     pub fn complete(&self) -> bool {
         self.metadata

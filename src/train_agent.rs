@@ -1,0 +1,516 @@
+//! train_agent: one learning run of an agent (ICAC, CACLA or random) on the reaching task, for
+//! `agent.episodes` episodes, logged to MCAP: one `/episode` record per episode (what `eval`
+//! reads), `/step` records, and the frames of every k-th episode as `foxglove.RawImage`.
+//!
+//! Per step: the arm's joints are rendered (the goal never is), the frame goes through the SFA
+//! network to 16 slow features, and the observation is [features, goal xyz] (paper Sec. 4). The
+//! random baseline needs no observation: rendering and SFA are skipped for it.
+//!
+//! Checkpoints are taken between episodes (agent, random streams, episode count); `--resume`
+//! copies the finished episodes of the interrupted log into a new one and continues, ending where
+//! an uninterrupted run would.
+
+use crate::agent::{
+    build_agent, load_checkpoint, save_checkpoint, Agent, AgentError, AgentKind, AnyAgent,
+    Transition,
+};
+use crate::config::Config;
+use crate::env::{EnvState, ReachEnv};
+use crate::log::messages::{EPISODE_SCHEMA, RAW_IMAGE_SCHEMA, STEP_SCHEMA};
+use crate::log::{EpisodeRecord, LogFile, LogWriter, StepRecord, TOPIC_IMAGE};
+use crate::provenance::Provenance;
+use crate::render::{arm::arm_boxes, Renderer};
+use crate::sfa::{SfaForward, SfaNetwork};
+use crate::task::RewardKind;
+use anyhow::{bail, Context};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+/// Topic of episode records.
+pub const TOPIC_EPISODE: &str = "/episode";
+/// Topic of step records.
+pub const TOPIC_STEP: &str = "/step";
+
+/// Number of joint-angle action components.
+const ACTION_DIM: usize = 3;
+
+/// What to run.
+#[derive(Clone, Debug)]
+pub struct TrainAgentOptions {
+    /// Which agent.
+    pub agent: AgentKind,
+    /// Which reward.
+    pub reward: RewardKind,
+    /// The SFA model (needed by ICAC and CACLA).
+    pub sfa_model: Option<PathBuf>,
+    /// Output MCAP log.
+    pub out: PathBuf,
+    /// Continue from the checkpoint beside `out`.
+    pub resume: bool,
+    /// The command line, for the record.
+    pub command: String,
+}
+
+/// What a run did.
+#[derive(Clone, Debug)]
+pub struct TrainAgentSummary {
+    /// Episodes in the log.
+    pub episodes: usize,
+    /// Environment steps taken in this process.
+    pub steps: u64,
+    /// Wall seconds of this process.
+    pub seconds: f64,
+    /// Mean extrinsic return over the last (up to) 200 episodes.
+    pub final_mean_return: f64,
+    /// Mean steps over the last (up to) 200 episodes.
+    pub final_mean_steps: f64,
+    /// Whether all episodes were done.
+    pub complete: bool,
+    /// Log size in bytes.
+    pub bytes: u64,
+    /// Whether rendering and SFA were skipped (random agent).
+    pub skipped_observation: bool,
+}
+
+/// The checkpoint file for a log at `out`.
+pub fn checkpoint_path(out: &Path) -> PathBuf {
+    let name = out
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    out.with_file_name(format!("{name}.ckpt"))
+}
+
+/// Everything needed to continue a run between episodes.
+#[derive(Serialize, Deserialize)]
+struct Checkpoint {
+    agent_kind: AgentKind,
+    reward: RewardKind,
+    seed: u64,
+    config_hash: String,
+    sfa_hash: String,
+    /// Episodes finished.
+    episodes_done: u64,
+    /// Wall time of the run so far (so `wall_time` continues).
+    wall_time: f64,
+    env: EnvState,
+    agent: AnyAgent,
+}
+
+/// Turns frames into observations: render the joints, SFA features, append the goal.
+struct Observer {
+    renderer: Renderer,
+    net: SfaNetwork,
+    forward: SfaForward,
+    frame: Vec<u8>,
+    features: Vec<f32>,
+}
+
+impl Observer {
+    fn observe(
+        &mut self,
+        cfg: &Config,
+        joints: [f32; 3],
+        goal: [f32; 3],
+        obs: &mut [f32],
+    ) -> anyhow::Result<()> {
+        self.renderer
+            .render_one(&arm_boxes(&cfg.arm, joints), &mut self.frame)?;
+        self.forward
+            .forward(&self.net, &self.frame, &mut self.features);
+        let d = self.features.len();
+        obs[..d].copy_from_slice(&self.features);
+        obs[d..d + 3].copy_from_slice(&goal);
+        Ok(())
+    }
+}
+
+fn file_hash(path: &Path) -> anyhow::Result<String> {
+    use sha2::{Digest, Sha256};
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let d = Sha256::digest(&bytes);
+    Ok(d.iter().take(8).map(|b| format!("{b:02x}")).collect())
+}
+
+fn mean_tail(v: &[f64], n: usize) -> f64 {
+    let t = &v[v.len().saturating_sub(n)..];
+    if t.is_empty() {
+        0.0
+    } else {
+        t.iter().sum::<f64>() / t.len() as f64
+    }
+}
+
+/// Runs (or resumes) one learning run. `interrupt` is polled every step; when set, the run stops
+/// at the end of the current episode, checkpoints, and closes the log marked incomplete.
+pub fn train_agent(
+    cfg: &Config,
+    opts: &TrainAgentOptions,
+    interrupt: &AtomicBool,
+    progress: &indicatif::ProgressBar,
+) -> anyhow::Result<TrainAgentSummary> {
+    let episodes = cfg.agent.episodes;
+    let needs_obs = opts.agent != AgentKind::Random;
+    let state_dim = cfg.sfa.output_dim();
+    let obs_dim = state_dim + 3;
+    // Observation pipeline (not for the random agent).
+    let (mut observer, sfa_hash) = if needs_obs {
+        let Some(model) = &opts.sfa_model else {
+            bail!(
+                "--agent {} needs slow features: pass --sfa runs/sfa.model (made by train-sfa)",
+                opts.agent
+            );
+        };
+        let (net, _meta) = SfaNetwork::load(model)
+            .with_context(|| format!("loading the SFA model {}", model.display()))?;
+        if net.output_dim() != state_dim {
+            bail!(
+                "SFA model {} gives {} features but the agent expects {} (the config's last [[sfa.layers]] out_dim)",
+                model.display(),
+                net.output_dim(),
+                state_dim
+            );
+        }
+        net.check_input(cfg.render.width as usize, cfg.render.height as usize)
+            .with_context(|| {
+                format!(
+                    "SFA model {} does not match the rendered frames",
+                    model.display()
+                )
+            })?;
+        let renderer = Renderer::new(&cfg.render)?;
+        eprintln!("{}", renderer.adapter_summary());
+        let forward = SfaForward::new(&net);
+        let frame = vec![0u8; renderer.frame_len()];
+        (
+            Some(Observer {
+                renderer,
+                forward,
+                frame,
+                features: vec![0.0; state_dim],
+                net,
+            }),
+            file_hash(model)?,
+        )
+    } else {
+        eprintln!("random agent: no frames are rendered and no SFA features computed (it ignores observations)");
+        (None, "none".to_string())
+    };
+    // Frames for Foxglove are rendered for the random agent too, on the logged episodes only.
+    let mut log_renderer = match &observer {
+        None if cfg.agent.log_frames_every <= episodes => Renderer::new(&cfg.render).ok(),
+        _ => None,
+    };
+
+    let seed = cfg.seed;
+    let mut env = ReachEnv::new(cfg, opts.reward, crate::seed::derive(seed, "env"))?;
+    let mut agent = build_agent(
+        opts.agent,
+        obs_dim,
+        ACTION_DIM,
+        state_dim,
+        &cfg.agent.cacla,
+        &cfg.agent.itm,
+        &cfg.agent.icac,
+        crate::seed::derive(seed, "agent"),
+    )?;
+    let provenance = Provenance {
+        kind: "agent".into(),
+        seed,
+        config_toml: cfg.to_toml(),
+        config_hash: cfg.hash(),
+        command: opts.command.clone(),
+    };
+    let ckpt_path = checkpoint_path(&opts.out);
+    let mut writer = LogWriter::create(&opts.out, provenance)?;
+    writer.add_channel(TOPIC_EPISODE, "sfa_icac.Episode", EPISODE_SCHEMA)?;
+    writer.add_channel(TOPIC_STEP, "sfa_icac.Step", STEP_SCHEMA)?;
+    writer.add_channel(TOPIC_IMAGE, "foxglove.RawImage", RAW_IMAGE_SCHEMA)?;
+
+    let mut returns: Vec<f64> = Vec::with_capacity(episodes);
+    let mut steps_hist: Vec<f64> = Vec::with_capacity(episodes);
+    let mut start_episode = 0u64;
+    let mut wall_offset = 0.0;
+    if opts.resume {
+        let ck: Checkpoint = load_checkpoint(&ckpt_path)
+            .map_err(|e| anyhow::anyhow!("cannot resume from {}: {e}", ckpt_path.display()))?;
+        if ck.agent_kind != opts.agent || ck.reward != opts.reward || ck.seed != seed {
+            bail!(
+                "{} is a checkpoint of --agent {} --reward {} --seed {}, not of this run",
+                ckpt_path.display(),
+                ck.agent_kind,
+                ck.reward,
+                ck.seed
+            );
+        }
+        if ck.config_hash != cfg.hash() || ck.sfa_hash != sfa_hash {
+            bail!(
+                "{} was made with another config or SFA model: cannot resume",
+                ckpt_path.display()
+            );
+        }
+        // Copy the finished episodes of the interrupted log into the new one.
+        let old = LogFile::open(&opts.out).with_context(|| {
+            format!("resuming needs the interrupted log {}", opts.out.display())
+        })?;
+        old.for_each_message(|topic, t, data| {
+            // Log times encode the episode (see `log_time`): keep what finished episodes wrote.
+            if frame_episode(t) >= ck.episodes_done {
+                return Ok(());
+            }
+            if topic == TOPIC_EPISODE {
+                let r: EpisodeRecord =
+                    serde_json::from_slice(data).map_err(|e| crate::log::LogError::Content {
+                        path: opts.out.clone(),
+                        message: format!("bad episode record: {e}"),
+                    })?;
+                returns.push(r.extrinsic_return);
+                steps_hist.push(r.steps as f64);
+            }
+            writer.write_raw(topic, t, data)
+        })?;
+        env.restore(&ck.env)?;
+        agent = ck.agent;
+        start_episode = ck.episodes_done;
+        wall_offset = ck.wall_time;
+        eprintln!(
+            "resuming {} at episode {}",
+            opts.out.display(),
+            start_episode
+        );
+    }
+
+    let t0 = Instant::now();
+    let mut obs = vec![0.0f32; obs_dim];
+    let mut next_obs = vec![0.0f32; obs_dim];
+    let mut action = [0.0f32; ACTION_DIM];
+    let mut frame = vec![0u8; (cfg.render.width * cfg.render.height) as usize];
+    let mut total_steps = 0u64;
+    let mut complete = true;
+    let mut failure: Option<String> = None;
+    progress.set_length(episodes as u64);
+    progress.set_position(start_episode);
+    let mut episode = start_episode;
+    while (episode as usize) < episodes {
+        if interrupt.load(Ordering::SeqCst) {
+            complete = false;
+            break;
+        }
+        let goal = env.reset()?;
+        let log_frames = episode % cfg.agent.log_frames_every as u64 == 0;
+        if let Some(o) = observer.as_mut() {
+            o.observe(cfg, env.joints(), goal, &mut obs)?;
+        } else {
+            obs[state_dim..].copy_from_slice(&goal);
+        }
+        let (mut ret, mut intrinsic_sum, mut itm_nodes) = (0.0f64, 0.0f64, 0u64);
+        let mut last_distance = env.distance();
+        let mut reached = false;
+        loop {
+            agent.act(&obs, &mut action);
+            let s = env.step(&action)?;
+            if let Some(o) = observer.as_mut() {
+                o.observe(cfg, env.joints(), goal, &mut next_obs)?;
+            } else {
+                next_obs.copy_from_slice(&obs);
+            }
+            let info = match agent.learn(&Transition {
+                obs: &obs,
+                action: &action,
+                reward: s.reward,
+                next_obs: &next_obs,
+                terminal: s.reached,
+            }) {
+                Ok(i) => i,
+                Err(e @ AgentError::NonFinite { .. }) => {
+                    failure = Some(format!("episode {episode}, step {}: {e}", env.steps()));
+                    break;
+                }
+                Err(e) => return Err(e.into()),
+            };
+            total_steps += 1;
+            ret += f64::from(s.reward);
+            intrinsic_sum += f64::from(info.intrinsic);
+            itm_nodes = info.itm_nodes as u64;
+            last_distance = s.distance;
+            reached = s.reached;
+            // Log time: a global step clock, 1 ms per step, so Foxglove plays episodes in order.
+            let t = log_time(episode, env.steps() as u64);
+            if cfg.agent.log_steps {
+                writer.write_json(
+                    TOPIC_STEP,
+                    t,
+                    &StepRecord {
+                        episode,
+                        step: env.steps() as u64 - 1,
+                        joints: env.joints(),
+                        action,
+                        reward: s.reward,
+                        intrinsic: info.intrinsic,
+                        td_error: info.td_error,
+                    },
+                )?;
+            }
+            if log_frames {
+                let px: &[u8] = match (observer.as_ref(), log_renderer.as_mut()) {
+                    (Some(o), _) => &o.frame,
+                    (None, Some(r)) => {
+                        r.render_one(&arm_boxes(&cfg.arm, env.joints()), &mut frame)?;
+                        &frame
+                    }
+                    (None, None) => &[],
+                };
+                if !px.is_empty() {
+                    writer.write_image(TOPIC_IMAGE, t, cfg.render.width, cfg.render.height, px)?;
+                }
+            }
+            std::mem::swap(&mut obs, &mut next_obs);
+            if s.reached || s.timed_out {
+                break;
+            }
+        }
+        if failure.is_some() {
+            complete = false;
+            break;
+        }
+        let steps = env.steps();
+        returns.push(ret);
+        steps_hist.push(steps as f64);
+        let wall = wall_offset + t0.elapsed().as_secs_f64();
+        writer.write_json(
+            TOPIC_EPISODE,
+            log_time(episode, steps as u64),
+            &EpisodeRecord {
+                episode,
+                extrinsic_return: ret,
+                steps: steps as u64,
+                reached,
+                mean_intrinsic: intrinsic_sum / steps.max(1) as f64,
+                itm_nodes,
+                final_distance: f64::from(last_distance),
+                wall_time: wall,
+            },
+        )?;
+        episode += 1;
+        progress.set_position(episode);
+        progress.set_message(format!(
+            "return(50) {:.2} steps(50) {:.0} {:.0} steps/s",
+            mean_tail(&returns, 50),
+            mean_tail(&steps_hist, 50),
+            total_steps as f64 / t0.elapsed().as_secs_f64().max(1e-9)
+        ));
+        let done = episode as usize == episodes;
+        if !done && episode % cfg.agent.checkpoint_every as u64 == 0 {
+            save(
+                &ckpt_path, opts, cfg, &sfa_hash, episode, wall, &env, &agent,
+            )?;
+        }
+    }
+    let wall = wall_offset + t0.elapsed().as_secs_f64();
+    if !complete && failure.is_none() {
+        // Interrupted between episodes: checkpoint so that --resume continues from here.
+        save(
+            &ckpt_path, opts, cfg, &sfa_hash, episode, wall, &env, &agent,
+        )?;
+    }
+    let mut extra = BTreeMap::new();
+    extra.insert("agent".into(), opts.agent.to_string());
+    extra.insert("reward".into(), opts.reward.to_string());
+    extra.insert("episodes_requested".into(), episodes.to_string());
+    extra.insert("episodes".into(), episode.to_string());
+    extra.insert(
+        "sfa_model".into(),
+        opts.sfa_model
+            .as_ref()
+            .map(|p| p.display().to_string())
+            .unwrap_or_default(),
+    );
+    extra.insert("sfa_model_hash".into(), sfa_hash.clone());
+    extra.insert(
+        "observation".into(),
+        if needs_obs {
+            "sfa+goal"
+        } else {
+            "none (random agent)"
+        }
+        .into(),
+    );
+    if let Some(f) = &failure {
+        extra.insert("error".into(), f.clone());
+    }
+    let bytes = writer.finish(complete, extra)?;
+    if complete {
+        let _ = std::fs::remove_file(&ckpt_path);
+    }
+    if let Some(f) = failure {
+        bail!(
+            "stopped: non-finite values in a network at {f}; the log up to there is in {}",
+            opts.out.display()
+        );
+    }
+    Ok(TrainAgentSummary {
+        episodes: episode as usize,
+        steps: total_steps,
+        seconds: t0.elapsed().as_secs_f64(),
+        final_mean_return: mean_tail(&returns, 200),
+        final_mean_steps: mean_tail(&steps_hist, 200),
+        complete,
+        bytes,
+        skipped_observation: !needs_obs,
+    })
+}
+
+/// Log time of step `step` of `episode`: episodes are 1,000 s apart, steps 1 ms apart.
+fn log_time(episode: u64, step: u64) -> u64 {
+    episode * 1_000_000_000_000 + step * 1_000_000
+}
+
+/// The episode a log time belongs to (inverse of [`log_time`]).
+fn frame_episode(t: u64) -> u64 {
+    t / 1_000_000_000_000
+}
+
+#[allow(clippy::too_many_arguments)]
+fn save(
+    path: &Path,
+    opts: &TrainAgentOptions,
+    cfg: &Config,
+    sfa_hash: &str,
+    episodes_done: u64,
+    wall_time: f64,
+    env: &ReachEnv,
+    agent: &AnyAgent,
+) -> anyhow::Result<()> {
+    // Serialise through a borrowed view would need a second type; cloning the agent once per
+    // checkpoint is cheap next to writing it.
+    let ck = CheckpointRef {
+        agent_kind: opts.agent,
+        reward: opts.reward,
+        seed: cfg.seed,
+        config_hash: cfg.hash(),
+        sfa_hash: sfa_hash.to_string(),
+        episodes_done,
+        wall_time,
+        env: env.state(),
+        agent,
+    };
+    save_checkpoint(path, &ck).with_context(|| format!("writing checkpoint {}", path.display()))?;
+    Ok(())
+}
+
+/// [`Checkpoint`] with the agent borrowed (same serialised form).
+#[derive(Serialize)]
+struct CheckpointRef<'a> {
+    agent_kind: AgentKind,
+    reward: RewardKind,
+    seed: u64,
+    config_hash: String,
+    sfa_hash: String,
+    episodes_done: u64,
+    wall_time: f64,
+    env: EnvState,
+    agent: &'a AnyAgent,
+}
