@@ -25,7 +25,12 @@ fn main() -> anyhow::Result<()> {
         if let Ok(start) = std::env::var("START") {
             cfg.task.start = toml::Value::String(start).try_into()?;
         }
-        let mut env = ReachEnv::new(&cfg, RewardKind::Dense, 0)?;
+        let env_seed = std::env::var("SEED")
+            .ok()
+            .map(|s| s.parse())
+            .transpose()?
+            .unwrap_or(0);
+        let mut env = ReachEnv::new(&cfg, RewardKind::Dense, env_seed)?;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
         let (mut steps, mut reached, mut dist_sum) = (0usize, 0usize, 0f64);
         for _ in 0..episodes {

@@ -1,34 +1,39 @@
 #!/usr/bin/env bash
 # Installs what a fresh Debian/Ubuntu machine lacks to build and run sfa-icac:
-#   - Mesa's software Vulkan driver (lavapipe), so wgpu finds an adapter without a GPU;
-#   - the Rust toolchain is expected to be there already (rustup); we only check it.
+#   - mesa-vulkan-drivers: Mesa's software Vulkan driver (lavapipe), so wgpu finds an adapter
+#     without a GPU (it pulls in libvulkan1 and LLVM);
+#   - fonts-dejavu-core: the font `eval` draws PNG plot labels with (SVGs need none).
+# The Rust toolchain is expected to be there already (rustup); we only check it.
 # Idempotent: does nothing where everything is present.
 set -euo pipefail
-
-have_lavapipe() {
-  ls /usr/share/vulkan/icd.d/lvp_icd*.json >/dev/null 2>&1 && ldconfig -p | grep -q libvulkan.so.1
-}
 
 if ! command -v cargo >/dev/null 2>&1; then
   echo "setup: cargo not found: install Rust (https://rustup.rs) first" >&2
   exit 1
 fi
 
-if have_lavapipe; then
-  echo "setup: lavapipe (Mesa software Vulkan) already installed"
+missing=()
+if ! { ls /usr/share/vulkan/icd.d/lvp_icd*.json >/dev/null 2>&1 && ldconfig -p | grep -q libvulkan.so.1; }; then
+  missing+=(mesa-vulkan-drivers)
+fi
+if [ ! -e /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf ]; then
+  missing+=(fonts-dejavu-core)
+fi
+
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "setup: lavapipe (Mesa software Vulkan) and the plot font are installed"
 else
   if ! command -v apt-get >/dev/null 2>&1; then
-    echo "setup: no apt-get here; install Mesa's Vulkan drivers (lavapipe) with your package manager" >&2
+    echo "setup: no apt-get here; install ${missing[*]} (or your system's equivalents) yourself" >&2
     exit 1
   fi
   SUDO=""
   if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
-  echo "setup: installing mesa-vulkan-drivers (lavapipe) ..."
+  echo "setup: installing ${missing[*]} ..."
   $SUDO apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends \
-    mesa-vulkan-drivers >/dev/null
-  have_lavapipe || { echo "setup: lavapipe still missing after install" >&2; exit 1; }
-  echo "setup: lavapipe installed"
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+  ls /usr/share/vulkan/icd.d/lvp_icd*.json >/dev/null 2>&1 || { echo "setup: lavapipe still missing after install" >&2; exit 1; }
+  echo "setup: installed ${missing[*]}"
 fi
-# Mesa's device-select layer prints "XDG_RUNTIME_DIR is invalid" on headless machines.
-echo "setup: done (export NODEVICE_SELECT=1 to silence Mesa's device-select warning)"
+# Mesa's device-select layer prints "XDG_RUNTIME_DIR is invalid" on headless machines; the
+# sfa-icac binary sets NODEVICE_SELECT=1 for itself.

@@ -15,6 +15,7 @@ pub mod cli;
 pub mod collect;
 pub mod config;
 pub mod env;
+pub mod eval;
 pub mod log;
 pub mod provenance;
 pub mod render;

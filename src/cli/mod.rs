@@ -3,6 +3,7 @@
 //! summary of what was written where. Long work shows an indicatif progress bar.
 
 mod collect;
+mod eval;
 mod render;
 mod train_agent;
 mod train_sfa;
@@ -60,6 +61,8 @@ enum Command {
     TrainSfa(train_sfa::TrainSfaArgs),
     /// Train an agent (icac, cacla or random) on the reaching task, logging episodes to MCAP.
     TrainAgent(train_agent::TrainAgentArgs),
+    /// Table 1 and Fig. 2 (learning curves) from a folder of agent logs.
+    Eval(eval::EvalArgs),
 }
 
 /// Set by Ctrl-C; long loops poll it and close their outputs properly.
@@ -94,6 +97,7 @@ pub fn run() -> anyhow::Result<ExitCode> {
         Command::Render(args) => render::run(args),
         Command::TrainSfa(args) => train_sfa::run(args),
         Command::TrainAgent(args) => train_agent::run(args),
+        Command::Eval(args) => eval::run(args),
     }
 }
 

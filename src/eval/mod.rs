@@ -1,0 +1,411 @@
+//! eval: turns the `train-agent` logs of a directory into the paper's Table 1 (learning speed and
+//! final performance, with bootstrap CIs over seeds and Welch's t-test of ICAC vs CACLA), the
+//! learning curves of Fig. 2 (b, c), ICAC diagnostics (ITM nodes, intrinsic reward) and an
+//! `index.html` that shows them all with the list of runs used and left out.
+//!
+//! Conventions (also stated in the outputs):
+//! - learning speed: each run's mean over all its episodes; final performance: each run's mean
+//!   over its last [`EvalOptions::final_window`] episodes (all, if it is shorter); each cell is the
+//!   mean of those per-run values over seeds, with a percentile bootstrap CI over seeds;
+//! - curves: each run smoothed by a *trailing* moving average over [`EvalOptions::smooth`]
+//!   episodes (shorter window for the first episodes), runs cut to the shortest run of their
+//!   group, then mean over seeds with a band of +-1 standard error of the mean across seeds;
+//!   the ITM node count is not smoothed (it is a state, not a per-episode outcome).
+
+pub mod curves;
+pub mod html;
+pub mod load;
+pub mod plot;
+pub mod stats;
+pub mod table;
+
+pub use load::{Agent, LeftOut, Reward, Run};
+pub use plot::FontSource;
+pub use table::{Period, Quantity, Table1};
+
+use crate::provenance;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Errors of `eval`.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    /// A directory of runs could not be listed.
+    #[error("cannot list {path}: {source}")]
+    ReadDir {
+        /// The directory.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// An output could not be written.
+    #[error("cannot write {path}: {source}")]
+    Write {
+        /// The output file (or directory).
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// A plot could not be drawn.
+    #[error("cannot draw the plot \"{title}\": {message}")]
+    Plot {
+        /// The plot's title.
+        title: String,
+        /// What plotters said.
+        message: String,
+    },
+    /// A PNG could not be encoded.
+    #[error("cannot encode PNG: {0}")]
+    Png(#[from] png::EncodingError),
+    /// JSON could not be written.
+    #[error("cannot write JSON: {0}")]
+    Json(#[from] serde_json::Error),
+    /// Options out of range.
+    #[error("invalid eval option: {0}")]
+    Options(String),
+}
+
+/// Options of [`run_eval`].
+#[derive(Clone, Debug)]
+pub struct EvalOptions {
+    /// Episodes at the end of each run that make up "final performance" (paper: 200).
+    pub final_window: usize,
+    /// Window of the trailing moving average of the curves, in episodes (paper: 50).
+    pub smooth: usize,
+    /// Bootstrap resamples per confidence interval.
+    pub bootstrap_resamples: usize,
+    /// Seed of the bootstrap generator (ChaCha8; cell `i` of the table uses `seed + i`), fixed so
+    /// that the report is reproducible.
+    pub bootstrap_seed: u64,
+    /// Confidence level of the intervals (0.95 for 95%).
+    pub confidence: f64,
+    /// Font for the text in PNGs (SVGs need none).
+    pub font: FontSource,
+}
+
+impl Default for EvalOptions {
+    fn default() -> Self {
+        Self {
+            final_window: 200,
+            smooth: 50,
+            bootstrap_resamples: 10_000,
+            bootstrap_seed: 2018,
+            confidence: 0.95,
+            font: FontSource::Auto,
+        }
+    }
+}
+
+/// A run counted in the evaluation.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct UsedRun {
+    /// Its seed.
+    pub seed: u64,
+    /// Its episodes.
+    pub episodes: usize,
+    /// Its file.
+    pub path: PathBuf,
+}
+
+/// What [`run_eval`] did.
+#[derive(Clone, Debug)]
+pub struct EvalSummary {
+    /// Every file written, in `out_dir`.
+    pub files: Vec<PathBuf>,
+    /// Runs used per (agent, reward); every combination is present, possibly empty.
+    pub runs_used: BTreeMap<(Agent, Reward), Vec<UsedRun>>,
+    /// Files found but not used, with the reason.
+    pub left_out: Vec<LeftOut>,
+    /// Table 1 as Markdown (also written to `table1.md`).
+    pub markdown: String,
+    /// Table 1 with all numbers.
+    pub table: Table1,
+    /// The font used for PNG text; `None` means the PNGs have no text.
+    pub png_font: Option<PathBuf>,
+    /// Remarks on the data (unequal run lengths, missing font, ...).
+    pub notes: Vec<String>,
+}
+
+/// Names of the figure files (without extension) written by [`run_eval`].
+pub const FIGURES: [&str; 6] = [
+    "fig2_dense_return",
+    "fig2_sparse_return",
+    "fig2_dense_steps",
+    "fig2_sparse_steps",
+    "icac_itm_nodes",
+    "icac_intrinsic",
+];
+
+fn agent_color(a: Agent) -> (u8, u8, u8) {
+    match a {
+        Agent::Random => (120, 120, 120),
+        Agent::Cacla => (31, 119, 180),
+        Agent::Icac => (214, 39, 40),
+    }
+}
+
+fn reward_color(r: Reward) -> (u8, u8, u8) {
+    match r {
+        Reward::Dense => (214, 39, 40),
+        Reward::Sparse => (148, 103, 189),
+    }
+}
+
+/// Writes `bytes` to `dir/name` under a temporary name, then renames it.
+fn write_output(
+    dir: &Path,
+    name: &str,
+    bytes: &[u8],
+    files: &mut Vec<PathBuf>,
+) -> Result<(), EvalError> {
+    let path = dir.join(name);
+    let tmp = provenance::temp_path(&path);
+    let werr = |source| EvalError::Write {
+        path: path.clone(),
+        source,
+    };
+    std::fs::write(&tmp, bytes).map_err(werr)?;
+    provenance::commit(&tmp, &path).map_err(werr)?;
+    files.push(path);
+    Ok(())
+}
+
+/// Reads every `*.mcap` under `runs_dir` (recursively, hidden files skipped; agent, reward and
+/// seed from each file's metadata), and writes into `out_dir`: `table1.md`, `table1.csv`,
+/// `table1.json`, the figures [`FIGURES`] as `.svg` and `.png`, and `index.html`.
+pub fn run_eval(
+    runs_dir: &Path,
+    out_dir: &Path,
+    opts: &EvalOptions,
+) -> Result<EvalSummary, EvalError> {
+    if opts.final_window == 0 {
+        return Err(EvalError::Options("final_window must be at least 1".into()));
+    }
+    if !(opts.confidence > 0.0 && opts.confidence < 1.0) {
+        return Err(EvalError::Options(format!(
+            "confidence must be in (0, 1), got {}",
+            opts.confidence
+        )));
+    }
+    let loaded = load::load_runs(runs_dir)?;
+    std::fs::create_dir_all(out_dir).map_err(|source| EvalError::Write {
+        path: out_dir.to_path_buf(),
+        source,
+    })?;
+    let mut files = Vec::new();
+    let mut notes = Vec::new();
+
+    let table = table::compute_table1(&loaded.runs, opts);
+    let markdown = table.to_markdown();
+    write_output(out_dir, "table1.md", markdown.as_bytes(), &mut files)?;
+    write_output(out_dir, "table1.csv", table.to_csv().as_bytes(), &mut files)?;
+    write_output(
+        out_dir,
+        "table1.json",
+        table.to_json().as_bytes(),
+        &mut files,
+    )?;
+
+    let mut runs_used = BTreeMap::new();
+    for agent in Agent::ALL {
+        for reward in Reward::ALL {
+            let used: Vec<UsedRun> = loaded
+                .runs
+                .iter()
+                .filter(|r| r.agent == agent && r.reward == reward)
+                .map(|r| UsedRun {
+                    seed: r.seed,
+                    episodes: r.len(),
+                    path: r.path.clone(),
+                })
+                .collect();
+            let (min, max) = (
+                used.iter().map(|u| u.episodes).min(),
+                used.iter().map(|u| u.episodes).max(),
+            );
+            if let (Some(min), Some(max)) = (min, max) {
+                if min != max {
+                    notes.push(format!(
+                        "{} {}: runs have {min} to {max} episodes; the curves stop at episode {min} \
+                         (the shortest run), the table uses every episode of each run",
+                        agent.label(),
+                        reward.key()
+                    ));
+                }
+            }
+            runs_used.insert((agent, reward), used);
+        }
+    }
+
+    let font = plot::resolve_font(&opts.font);
+    if font.is_none() {
+        notes.push(if opts.font == FontSource::Disabled {
+            "PNG text disabled: the PNGs have no text (the SVGs have)".to_string()
+        } else {
+            format!(
+                "no font found (tried {:?}); the PNGs have no text (the SVGs have). \
+                 Install fonts-dejavu-core.",
+                match &opts.font {
+                    FontSource::File(p) => vec![p.display().to_string()],
+                    _ => plot::FONT_CANDIDATES
+                        .iter()
+                        .map(|s| s.to_string())
+                        .collect(),
+                }
+            )
+        });
+    }
+    let w = opts.smooth.max(1);
+    let smooth_note = format!("trailing {w}-episode moving average per run, mean over seeds");
+    let band_note = "shaded: +-1 standard error across seeds";
+    let group = |agent: Agent, reward: Reward| -> Vec<&Run> {
+        loaded
+            .runs
+            .iter()
+            .filter(|r| r.agent == agent && r.reward == reward)
+            .collect()
+    };
+    let mut figures: Vec<(String, plot::Figure)> = Vec::new();
+    for (quantity, what, unit) in [
+        (Quantity::Reward, "return", "return per episode"),
+        (Quantity::Steps, "steps", "steps per episode"),
+    ] {
+        for reward in Reward::ALL {
+            let mut series = Vec::new();
+            for agent in Agent::ALL {
+                let runs: Vec<Vec<f64>> = group(agent, reward)
+                    .iter()
+                    .map(|r| match quantity {
+                        Quantity::Reward => r.returns(),
+                        Quantity::Steps => r.steps(),
+                    })
+                    .collect();
+                if let Some(curve) = curves::aggregate(&runs, w) {
+                    series.push(plot::Series {
+                        label: format!("{} (n={})", agent.label(), runs.len()),
+                        color: agent_color(agent),
+                        curve,
+                    });
+                }
+            }
+            figures.push((
+                format!("fig2_{}_{what}", reward.key()),
+                plot::Figure {
+                    title: format!(
+                        "Fig. 2 ({}): {} in the {}",
+                        if reward == Reward::Dense { "b" } else { "c" },
+                        if quantity == Quantity::Reward {
+                            "extrinsic return"
+                        } else {
+                            "steps per episode"
+                        },
+                        reward.label()
+                    ),
+                    x_label: "episode".into(),
+                    y_label: unit.into(),
+                    note: format!("{smooth_note}; {band_note}"),
+                    series,
+                },
+            ));
+        }
+    }
+    for (name, title, unit, smooth) in [
+        (
+            "icac_itm_nodes",
+            "ICAC: ITM node count",
+            "ITM nodes (count)",
+            1,
+        ),
+        (
+            "icac_intrinsic",
+            "ICAC: mean intrinsic reward per step",
+            "mean intrinsic reward per step",
+            w,
+        ),
+    ] {
+        let mut series = Vec::new();
+        for reward in Reward::ALL {
+            let runs: Vec<Vec<f64>> = group(Agent::Icac, reward)
+                .iter()
+                .map(|r| {
+                    r.episodes
+                        .iter()
+                        .map(|e| {
+                            if name == "icac_itm_nodes" {
+                                e.itm_nodes as f64
+                            } else {
+                                e.mean_intrinsic
+                            }
+                        })
+                        .collect()
+                })
+                .collect();
+            if let Some(curve) = curves::aggregate(&runs, smooth) {
+                series.push(plot::Series {
+                    label: format!("{} reward (n={})", reward.key(), runs.len()),
+                    color: reward_color(reward),
+                    curve,
+                });
+            }
+        }
+        let note = if smooth > 1 {
+            format!("{smooth_note}; {band_note}")
+        } else {
+            format!("end of each episode, not smoothed, mean over seeds; {band_note}")
+        };
+        figures.push((
+            name.to_string(),
+            plot::Figure {
+                title: title.into(),
+                x_label: "episode".into(),
+                y_label: unit.into(),
+                note,
+                series,
+            },
+        ));
+    }
+    let family = font.as_ref().map(|(f, _)| f.as_str());
+    let mut captions = Vec::new();
+    for (name, fig) in &figures {
+        let svg = plot::render_svg(fig)?;
+        write_output(out_dir, &format!("{name}.svg"), svg.as_bytes(), &mut files)?;
+        let png = plot::render_png(fig, family)?;
+        write_output(out_dir, &format!("{name}.png"), &png, &mut files)?;
+        captions.push((
+            format!("{name}.svg"),
+            format!("{name}.png"),
+            format!("{}. {}.", fig.title, capitalise_first(&fig.note)),
+        ));
+    }
+    let page_figs: Vec<html::PageFigure<'_>> = captions
+        .iter()
+        .map(|(svg, png, caption)| html::PageFigure { svg, png, caption })
+        .collect();
+    let page = html::index_html(
+        &table,
+        &loaded.runs,
+        &loaded.left_out,
+        runs_dir,
+        &page_figs,
+        &notes,
+    );
+    write_output(out_dir, "index.html", page.as_bytes(), &mut files)?;
+
+    Ok(EvalSummary {
+        files,
+        runs_used,
+        left_out: loaded.left_out,
+        markdown,
+        table,
+        png_font: font.map(|(_, p)| p),
+        notes,
+    })
+}
+
+fn capitalise_first(s: &str) -> String {
+    let mut c = s.chars();
+    match c.next() {
+        Some(f) => f.to_uppercase().collect::<String>() + c.as_str(),
+        None => String::new(),
+    }
+}

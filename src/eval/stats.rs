@@ -1,0 +1,278 @@
+//! eval::stats: the arithmetic behind Table 1 and the curves: means, sample standard deviation,
+//! the trailing moving average, the percentile bootstrap confidence interval over seeds, Welch's
+//! t-test and the Student-t CDF (via the regularized incomplete beta function, implemented here).
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Arithmetic mean; `None` for an empty slice.
+pub fn mean(xs: &[f64]) -> Option<f64> {
+    if xs.is_empty() {
+        None
+    } else {
+        Some(xs.iter().sum::<f64>() / xs.len() as f64)
+    }
+}
+
+/// Unbiased sample variance `s^2 = sum (x_i - mean)^2 / (n - 1)`; `None` when `n < 2`.
+pub fn sample_variance(xs: &[f64]) -> Option<f64> {
+    if xs.len() < 2 {
+        return None;
+    }
+    let m = mean(xs)?;
+    Some(xs.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (xs.len() - 1) as f64)
+}
+
+/// Standard error of the mean, `s / sqrt(n)`; 0 for a single value, `None` for none.
+pub fn standard_error(xs: &[f64]) -> Option<f64> {
+    match xs.len() {
+        0 => None,
+        1 => Some(0.0),
+        n => Some((sample_variance(xs)? / n as f64).sqrt()),
+    }
+}
+
+/// Trailing moving average over `window` values: `y_i = mean(x_{max(0, i-window+1)} ..= x_i)`.
+///
+/// The first `window - 1` outputs average over the values seen so far (a shorter window), so the
+/// output has the same length as the input and `y_i` only depends on episodes `<= i`. A window of
+/// 0 or 1 returns the input unchanged.
+pub fn moving_average(xs: &[f64], window: usize) -> Vec<f64> {
+    let w = window.max(1);
+    (0..xs.len())
+        .map(|i| {
+            let lo = (i + 1).saturating_sub(w);
+            xs[lo..=i].iter().sum::<f64>() / (i + 1 - lo) as f64
+        })
+        .collect()
+}
+
+/// Linear-interpolation quantile (type 7, as R's default and numpy's `linear`) of sorted data.
+pub fn quantile_sorted(sorted: &[f64], q: f64) -> Option<f64> {
+    if sorted.is_empty() {
+        return None;
+    }
+    let h = (sorted.len() - 1) as f64 * q.clamp(0.0, 1.0);
+    let lo = h.floor() as usize;
+    let hi = h.ceil() as usize;
+    Some(sorted[lo] + (h - lo as f64) * (sorted[hi] - sorted[lo]))
+}
+
+/// A confidence interval for a mean.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct ConfidenceInterval {
+    /// Lower bound.
+    pub low: f64,
+    /// Upper bound.
+    pub high: f64,
+    /// True when it is degenerate because there was only one value (`low == high == value`).
+    pub degenerate: bool,
+}
+
+/// Percentile bootstrap confidence interval of the mean of `values` (Efron & Tibshirani 1993,
+/// ch. 13): draw `resamples` samples of size n with replacement from `values`, take each
+/// sample's mean, and return the `(1-level)/2` and `(1+level)/2` quantiles of those means.
+///
+/// The generator is ChaCha8 seeded with `seed`, so the interval is reproducible. With one value
+/// the interval is degenerate (`[x, x]`, flagged); with none it is `None`.
+pub fn bootstrap_mean_ci(
+    values: &[f64],
+    resamples: usize,
+    level: f64,
+    seed: u64,
+) -> Option<ConfidenceInterval> {
+    match values.len() {
+        0 => None,
+        1 => Some(ConfidenceInterval {
+            low: values[0],
+            high: values[0],
+            degenerate: true,
+        }),
+        n => {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let mut means = Vec::with_capacity(resamples.max(1));
+            for _ in 0..resamples.max(1) {
+                let mut s = 0.0;
+                for _ in 0..n {
+                    s += values[rng.random_range(0..n)];
+                }
+                means.push(s / n as f64);
+            }
+            means.sort_by(f64::total_cmp);
+            let alpha = (1.0 - level) / 2.0;
+            Some(ConfidenceInterval {
+                low: quantile_sorted(&means, alpha)?,
+                high: quantile_sorted(&means, 1.0 - alpha)?,
+                degenerate: false,
+            })
+        }
+    }
+}
+
+/// The result of Welch's unequal-variance t-test.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct WelchTest {
+    /// `t = (mean_a - mean_b) / sqrt(s_a^2/n_a + s_b^2/n_b)`.
+    pub t: f64,
+    /// Welch–Satterthwaite degrees of freedom.
+    pub df: f64,
+    /// Two-sided p-value, `2 * (1 - F_t(|t|; df))`.
+    pub p: f64,
+}
+
+/// Welch's t-test of `a` against `b` (Welch 1947; Satterthwaite 1946):
+///
+/// `t = (mean_a - mean_b) / sqrt(v_a + v_b)` with `v = s^2 / n`, and
+/// `df = (v_a + v_b)^2 / (v_a^2 / (n_a - 1) + v_b^2 / (n_b - 1))`.
+///
+/// `None` when either sample has fewer than 2 values or both have zero variance (t undefined).
+pub fn welch_t_test(a: &[f64], b: &[f64]) -> Option<WelchTest> {
+    let (na, nb) = (a.len() as f64, b.len() as f64);
+    let va = sample_variance(a)? / na;
+    let vb = sample_variance(b)? / nb;
+    let se2 = va + vb;
+    if se2 <= 0.0 || !se2.is_finite() {
+        return None;
+    }
+    let t = (mean(a)? - mean(b)?) / se2.sqrt();
+    let df = se2 * se2 / (va * va / (na - 1.0) + vb * vb / (nb - 1.0));
+    let p = student_t_two_sided_p(t, df);
+    Some(WelchTest { t, df, p })
+}
+
+/// Two-sided p-value `P(|T| >= |t|)` for Student's t with `df` degrees of freedom:
+/// `I_{df/(df+t^2)}(df/2, 1/2)` (Abramowitz & Stegun 26.7.1 with 26.5.27).
+pub fn student_t_two_sided_p(t: f64, df: f64) -> f64 {
+    if t.is_nan() || df.is_nan() || df <= 0.0 {
+        return f64::NAN;
+    }
+    if t.is_infinite() {
+        return 0.0;
+    }
+    regularized_incomplete_beta(df / (df + t * t), df / 2.0, 0.5).clamp(0.0, 1.0)
+}
+
+/// Student-t cumulative distribution function `F(t; df)`, for real `df > 0`:
+/// `F(t) = 1 - I_{df/(df+t^2)}(df/2, 1/2) / 2` for `t >= 0` and `F(-t) = 1 - F(t)`
+/// (Abramowitz & Stegun 26.7.1, 26.5.27).
+pub fn student_t_cdf(t: f64, df: f64) -> f64 {
+    if t.is_nan() || df.is_nan() || df <= 0.0 {
+        return f64::NAN;
+    }
+    if t == f64::INFINITY {
+        return 1.0;
+    }
+    if t == f64::NEG_INFINITY {
+        return 0.0;
+    }
+    let tail = 0.5 * regularized_incomplete_beta(df / (df + t * t), df / 2.0, 0.5);
+    if t >= 0.0 {
+        1.0 - tail
+    } else {
+        tail
+    }
+}
+
+/// Natural log of the gamma function for `x > 0`, by the Lanczos approximation with g = 7 and
+/// nine coefficients (Lanczos 1964; coefficients as in Numerical Recipes 3rd ed. / Boost), with the
+/// reflection formula for `x < 0.5`. Relative error about 1e-15.
+pub fn ln_gamma(x: f64) -> f64 {
+    const G: f64 = 7.0;
+    const C: [f64; 9] = [
+        0.999_999_999_999_809_9,
+        676.520_368_121_885_1,
+        -1_259.139_216_722_402_8,
+        771.323_428_777_653_1,
+        -176.615_029_162_140_6,
+        12.507_343_278_686_905,
+        -0.138_571_095_265_720_12,
+        9.984_369_578_019_572e-6,
+        1.505_632_735_149_311_6e-7,
+    ];
+    if x < 0.5 {
+        // Reflection: Gamma(x) Gamma(1-x) = pi / sin(pi x).
+        let pi = std::f64::consts::PI;
+        return (pi / (pi * x).sin()).abs().ln() - ln_gamma(1.0 - x);
+    }
+    let x = x - 1.0;
+    let mut a = C[0];
+    let t = x + G + 0.5;
+    for (i, c) in C.iter().enumerate().skip(1) {
+        a += c / (x + i as f64);
+    }
+    0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + a.ln()
+}
+
+/// Regularized incomplete beta function `I_x(a, b)` for `a, b > 0`, `0 <= x <= 1`.
+///
+/// Evaluated by its continued fraction (Abramowitz & Stegun 26.5.8) with the modified Lentz
+/// method, using the symmetry `I_x(a,b) = 1 - I_{1-x}(b,a)` where `x > (a+1)/(a+b+2)` so the
+/// fraction converges quickly (Numerical Recipes 3rd ed., sec. 6.4, `betai`/`betacf`).
+pub fn regularized_incomplete_beta(x: f64, a: f64, b: f64) -> f64 {
+    if x.is_nan() || a.is_nan() || b.is_nan() || a <= 0.0 || b <= 0.0 {
+        return f64::NAN;
+    }
+    if x <= 0.0 {
+        return 0.0;
+    }
+    if x >= 1.0 {
+        return 1.0;
+    }
+    // Prefactor x^a (1-x)^b / (a B(a,b)), in logs.
+    let ln_front = ln_gamma(a + b) - ln_gamma(a) - ln_gamma(b) + a * x.ln() + b * (1.0 - x).ln();
+    if x < (a + 1.0) / (a + b + 2.0) {
+        ln_front.exp() * beta_continued_fraction(x, a, b) / a
+    } else {
+        1.0 - ln_front.exp() * beta_continued_fraction(1.0 - x, b, a) / b
+    }
+}
+
+/// The continued fraction of A&S 26.5.8 by the modified Lentz method (NR 3rd ed. `betacf`).
+fn beta_continued_fraction(x: f64, a: f64, b: f64) -> f64 {
+    const MAX_ITER: usize = 10_000;
+    const EPS: f64 = 1e-16;
+    const TINY: f64 = 1e-300;
+    let qab = a + b;
+    let qap = a + 1.0;
+    let qam = a - 1.0;
+    let mut c = 1.0;
+    let mut d = 1.0 - qab * x / qap;
+    if d.abs() < TINY {
+        d = TINY;
+    }
+    d = 1.0 / d;
+    let mut h = d;
+    for m in 1..=MAX_ITER {
+        let m = m as f64;
+        let m2 = 2.0 * m;
+        // Even step: d_{2m} = m (b - m) x / ((a + 2m - 1)(a + 2m)).
+        let aa = m * (b - m) * x / ((qam + m2) * (a + m2));
+        d = 1.0 + aa * d;
+        if d.abs() < TINY {
+            d = TINY;
+        }
+        c = 1.0 + aa / c;
+        if c.abs() < TINY {
+            c = TINY;
+        }
+        d = 1.0 / d;
+        h *= d * c;
+        // Odd step: d_{2m+1} = -(a + m)(a + b + m) x / ((a + 2m)(a + 2m + 1)).
+        let aa = -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2));
+        d = 1.0 + aa * d;
+        if d.abs() < TINY {
+            d = TINY;
+        }
+        c = 1.0 + aa / c;
+        if c.abs() < TINY {
+            c = TINY;
+        }
+        d = 1.0 / d;
+        let del = d * c;
+        h *= del;
+        if (del - 1.0).abs() < EPS {
+            break;
+        }
+    }
+    h
+}

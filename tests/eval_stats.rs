@@ -1,0 +1,211 @@
+//! Tests of eval::stats and eval::curves against values computed independently: exact closed
+//! forms, textbook identities, and reference values computed with mpmath 1.3.0 at 30 digits
+//! (`betainc(..., regularized=True)`, `loggamma`), written here as constants.
+
+// Reference values are kept with the digits mpmath printed.
+#![allow(clippy::excessive_precision)]
+
+use approx::assert_abs_diff_eq;
+use approx::assert_relative_eq;
+use sfa_icac::eval::curves::aggregate;
+use sfa_icac::eval::stats::*;
+
+#[test]
+fn student_t_cdf_matches_reference_values() {
+    // (t, df, F(t; df)) from mpmath; df = 1 is the Cauchy distribution (F(1) = 3/4 exactly),
+    // 2.228138851986 and 12.7062047361747 are the 97.5% quantiles for df = 10 and df = 1.
+    let cases = [
+        (2.228138851986, 10.0, 0.974_999_999_999_988_4),
+        (12.7062047361747, 1.0, 0.975),
+        (1.0, 1.0, 0.75),
+        (-1.5, 3.0, 0.115_291_932_622_411_53),
+        (0.5, 2.5, 0.671_151_040_065_142_7),
+        (2.0, 30.0, 0.972_687_477_518_508_4),
+        (-3.0, 7.3, 0.009_490_275_511_566_753),
+        (0.0, 4.0, 0.5),
+        (4.0, 100.0, 0.999_939_238_177_849_6),
+        (1.0, 0.5, 0.698_878_389_158_677_9),
+    ];
+    for (t, df, want) in cases {
+        let got = student_t_cdf(t, df);
+        assert_abs_diff_eq!(got, want, epsilon = 1e-12);
+        // Symmetry F(-t) = 1 - F(t).
+        assert_abs_diff_eq!(student_t_cdf(-t, df), 1.0 - want, epsilon = 1e-12);
+    }
+}
+
+#[test]
+fn student_t_cdf_matches_closed_forms() {
+    for &t in &[-7.0, -2.5, -0.3, 0.0, 0.1, 1.0, 3.7, 20.0] {
+        // df = 1 (Cauchy): F(t) = 1/2 + atan(t)/pi.
+        let cauchy = 0.5 + f64::atan(t) / std::f64::consts::PI;
+        assert_abs_diff_eq!(student_t_cdf(t, 1.0), cauchy, epsilon = 1e-13);
+        // df = 2: F(t) = 1/2 + t / (2 sqrt(2 + t^2)).
+        let two = 0.5 + t / (2.0 * (2.0 + t * t).sqrt());
+        assert_abs_diff_eq!(student_t_cdf(t, 2.0), two, epsilon = 1e-13);
+    }
+    assert_eq!(student_t_cdf(f64::INFINITY, 3.0), 1.0);
+    assert_eq!(student_t_cdf(f64::NEG_INFINITY, 3.0), 0.0);
+    assert!(student_t_cdf(1.0, 0.0).is_nan());
+    // Two-sided p at the 97.5% quantile of df = 10 is 0.05.
+    assert_abs_diff_eq!(
+        student_t_two_sided_p(2.228138851986, 10.0),
+        0.05,
+        epsilon = 1e-12
+    );
+}
+
+#[test]
+fn incomplete_beta_and_ln_gamma_match_reference_values() {
+    assert_abs_diff_eq!(
+        regularized_incomplete_beta(0.3, 2.5, 1.5),
+        0.088_943_723_170_665_59,
+        epsilon = 1e-13
+    );
+    assert_abs_diff_eq!(
+        regularized_incomplete_beta(0.4, 10.0, 20.0),
+        0.785_318_389_762_826_2,
+        epsilon = 1e-13
+    );
+    assert_abs_diff_eq!(
+        regularized_incomplete_beta(0.1, 0.5, 0.5),
+        0.204_832_764_699_133_46,
+        epsilon = 1e-13
+    );
+    // Identities: I_x(a, 1) = x^a, I_x(1, b) = 1 - (1-x)^b, I_{1/2}(a, a) = 1/2.
+    for &x in &[0.01, 0.2, 0.5, 0.77, 0.99] {
+        assert_abs_diff_eq!(
+            regularized_incomplete_beta(x, 3.3, 1.0),
+            x.powf(3.3),
+            epsilon = 1e-13
+        );
+        assert_abs_diff_eq!(
+            regularized_incomplete_beta(x, 1.0, 4.2),
+            1.0 - (1.0 - x).powf(4.2),
+            epsilon = 1e-13
+        );
+    }
+    assert_abs_diff_eq!(
+        regularized_incomplete_beta(0.5, 7.5, 7.5),
+        0.5,
+        epsilon = 1e-13
+    );
+    assert_eq!(regularized_incomplete_beta(0.0, 2.0, 3.0), 0.0);
+    assert_eq!(regularized_incomplete_beta(1.0, 2.0, 3.0), 1.0);
+
+    assert_relative_eq!(ln_gamma(0.5), 0.572_364_942_924_700_1, max_relative = 1e-13);
+    assert_relative_eq!(ln_gamma(10.0), 12.801_827_480_081_469, max_relative = 1e-13);
+    assert_relative_eq!(ln_gamma(123.4), 469.336_097_442_190_6, max_relative = 1e-13);
+    assert_relative_eq!(ln_gamma(0.1), 2.252_712_651_734_206, max_relative = 1e-13);
+    assert_abs_diff_eq!(ln_gamma(1.0), 0.0, epsilon = 1e-14);
+}
+
+#[test]
+fn welch_t_test_matches_hand_and_reference_values() {
+    // By hand: means 7 and -36, variances 1 and 4, n = 3 each:
+    // t = 43 / sqrt(1/3 + 4/3) = 43 / sqrt(5/3) = 33.30765...,
+    // df = (5/3)^2 / ((1/3)^2/2 + (4/3)^2/2) = 50/17; p from mpmath.
+    let w = welch_t_test(&[6.0, 7.0, 8.0], &[-38.0, -36.0, -34.0]).unwrap();
+    assert_abs_diff_eq!(w.t, 43.0 / (5.0f64 / 3.0).sqrt(), epsilon = 1e-12);
+    assert_abs_diff_eq!(w.t, 33.307_656_777_383_79, epsilon = 1e-10);
+    assert_abs_diff_eq!(w.df, 50.0 / 17.0, epsilon = 1e-12);
+    assert_relative_eq!(w.p, 6.933_961_602_405_084e-5, max_relative = 1e-9);
+
+    // Unequal sizes (mpmath).
+    let w = welch_t_test(&[1.0, 2.0, 3.0, 4.0], &[2.0, 4.0, 6.0, 8.0, 10.0]).unwrap();
+    assert_abs_diff_eq!(w.t, -2.251_436_323_159_369, epsilon = 1e-12);
+    assert_abs_diff_eq!(w.df, 5.520_787_746_170_678, epsilon = 1e-12);
+    assert_abs_diff_eq!(w.p, 0.069_133_593_192_392_41, epsilon = 1e-12);
+
+    let w = welch_t_test(&[0.3, -0.1, 0.5, 0.2, 0.9, 0.4], &[0.1, 0.0, -0.2, 0.3]).unwrap();
+    assert_abs_diff_eq!(w.t, 1.850_688_368_777_998_7, epsilon = 1e-12);
+    assert_abs_diff_eq!(w.df, 7.999_153_220_928_692, epsilon = 1e-12);
+    assert_abs_diff_eq!(w.p, 0.101_373_422_599_588_54, epsilon = 1e-12);
+
+    // Antisymmetric in the order of the samples.
+    let v = welch_t_test(&[0.1, 0.0, -0.2, 0.3], &[0.3, -0.1, 0.5, 0.2, 0.9, 0.4]).unwrap();
+    assert_abs_diff_eq!(v.t, -w.t, epsilon = 1e-12);
+    assert_abs_diff_eq!(v.p, w.p, epsilon = 1e-12);
+
+    // n/a: fewer than 2 values on a side, or no variance at all.
+    assert!(welch_t_test(&[1.0], &[1.0, 2.0]).is_none());
+    assert!(welch_t_test(&[1.0, 1.0], &[2.0, 2.0]).is_none());
+}
+
+#[test]
+fn mean_variance_and_quantile() {
+    assert_eq!(mean(&[]), None);
+    assert_abs_diff_eq!(mean(&[1.0, 2.0, 6.0]).unwrap(), 3.0);
+    // (4 + 1 + 9) / 2 = 7.
+    assert_abs_diff_eq!(sample_variance(&[1.0, 2.0, 6.0]).unwrap(), 7.0);
+    assert_abs_diff_eq!(
+        standard_error(&[1.0, 2.0, 6.0]).unwrap(),
+        (7.0f64 / 3.0).sqrt()
+    );
+    assert_eq!(standard_error(&[5.0]), Some(0.0));
+    // Type-7 quantiles of 1..=5: 25% -> 2, 10% -> 1.4.
+    let xs = [1.0, 2.0, 3.0, 4.0, 5.0];
+    assert_abs_diff_eq!(quantile_sorted(&xs, 0.25).unwrap(), 2.0);
+    assert_abs_diff_eq!(quantile_sorted(&xs, 0.1).unwrap(), 1.4, epsilon = 1e-12);
+}
+
+#[test]
+fn moving_average_is_trailing_with_short_start() {
+    let y = moving_average(&[1.0, 2.0, 3.0, 4.0, 5.0], 3);
+    let want = [1.0, 1.5, 2.0, 3.0, 4.0];
+    for (g, w) in y.iter().zip(want) {
+        assert_abs_diff_eq!(*g, w, epsilon = 1e-12);
+    }
+    assert_eq!(moving_average(&[3.0, -1.0], 1), vec![3.0, -1.0]);
+    assert_eq!(moving_average(&[3.0, -1.0], 0), vec![3.0, -1.0]);
+
+    // Window 50 on x_i = i: y_i = i/2 for i < 50 (mean of 0..=i), then i - 24.5.
+    let xs: Vec<f64> = (0..300).map(f64::from).collect();
+    let y = moving_average(&xs, 50);
+    assert_eq!(y.len(), 300);
+    assert_abs_diff_eq!(y[0], 0.0);
+    assert_abs_diff_eq!(y[10], 5.0, epsilon = 1e-12);
+    assert_abs_diff_eq!(y[49], 24.5, epsilon = 1e-12);
+    assert_abs_diff_eq!(y[50], 25.5, epsilon = 1e-12);
+    assert_abs_diff_eq!(y[299], 274.5, epsilon = 1e-12);
+}
+
+#[test]
+fn curves_average_smoothed_runs_and_cut_to_shortest() {
+    // Two runs, x_i = i and x_i = i + 10 (the second longer); window 50.
+    let a: Vec<f64> = (0..300).map(f64::from).collect();
+    let b: Vec<f64> = (0..320).map(|i| f64::from(i) + 10.0).collect();
+    let c = aggregate(&[a, b], 50).unwrap();
+    assert_eq!(c.len(), 300);
+    assert_eq!(c.runs, 2);
+    // Smoothed values at 200: 175.5 and 185.5 -> mean 180.5, SEM = sd/sqrt(2) = 7.0711/1.4142 = 5.
+    assert_abs_diff_eq!(c.mean[200], 180.5, epsilon = 1e-9);
+    assert_abs_diff_eq!(c.low[200], 175.5, epsilon = 1e-9);
+    assert_abs_diff_eq!(c.high[200], 185.5, epsilon = 1e-9);
+    assert_abs_diff_eq!(c.mean[9], 9.5, epsilon = 1e-9);
+    assert!(aggregate(&[], 50).is_none());
+}
+
+#[test]
+fn bootstrap_ci_contains_mean_shrinks_and_is_reproducible() {
+    let spread = [1.0, 4.0, 2.0, 8.0, 5.0];
+    let tight = [3.9, 4.0, 4.1, 4.0, 4.0];
+    let a = bootstrap_mean_ci(&spread, 10_000, 0.95, 7).unwrap();
+    let b = bootstrap_mean_ci(&tight, 10_000, 0.95, 7).unwrap();
+    let ma = mean(&spread).unwrap();
+    let mb = mean(&tight).unwrap();
+    assert!(a.low < ma && ma < a.high, "{a:?} vs {ma}");
+    assert!(b.low < mb && mb < b.high, "{b:?} vs {mb}");
+    assert!(!a.degenerate && !b.degenerate);
+    assert!(b.high - b.low < 0.1 * (a.high - a.low));
+    // Never outside the range of the data.
+    assert!(a.low >= 1.0 && a.high <= 8.0);
+    // Same seed, same interval; the bootstrap of the mean of n = 5 has sd ~ sd/sqrt(5) ~ 1.1,
+    // so the 95% interval is about +-2.2 around 4.
+    assert_eq!(a, bootstrap_mean_ci(&spread, 10_000, 0.95, 7).unwrap());
+    assert!((a.high - a.low) > 2.5 && (a.high - a.low) < 6.0, "{a:?}");
+    // One value: degenerate; none: None.
+    let one = bootstrap_mean_ci(&[2.5], 10_000, 0.95, 7).unwrap();
+    assert!(one.degenerate && one.low == 2.5 && one.high == 2.5);
+    assert!(bootstrap_mean_ci(&[], 10_000, 0.95, 7).is_none());
+}
