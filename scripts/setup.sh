@@ -2,7 +2,9 @@
 # Installs what a fresh Debian/Ubuntu machine lacks to build and run sfa-icac:
 #   - mesa-vulkan-drivers: Mesa's software Vulkan driver (lavapipe), so wgpu finds an adapter
 #     without a GPU (it pulls in libvulkan1 and LLVM);
-#   - fonts-dejavu-core: the font `eval` draws PNG plot labels with (SVGs need none).
+#   - fonts-dejavu-core: the font `eval` draws PNG plot labels with (SVGs need none);
+#   - parallel: GNU parallel, to spread `sfa-icac plan`'s train-agent lines over cores or hosts
+#     (tests/reproduce.rs uses it).
 # The Rust toolchain is expected to be there already (rustup); we only check it.
 # Idempotent: does nothing where everything is present.
 set -euo pipefail
@@ -19,9 +21,12 @@ fi
 if [ ! -e /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf ]; then
   missing+=(fonts-dejavu-core)
 fi
+if ! parallel --version 2>/dev/null | grep -q "GNU parallel"; then  # moreutils has another one
+  missing+=(parallel)
+fi
 
 if [ ${#missing[@]} -eq 0 ]; then
-  echo "setup: lavapipe (Mesa software Vulkan) and the plot font are installed"
+  echo "setup: lavapipe (Mesa software Vulkan), the plot font and GNU parallel are installed"
 else
   if ! command -v apt-get >/dev/null 2>&1; then
     echo "setup: no apt-get here; install ${missing[*]} (or your system's equivalents) yourself" >&2

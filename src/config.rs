@@ -164,6 +164,68 @@ impl AgentRunConfig {
     }
 }
 
+/// What `sfa-icac reproduce` (and `plan`) runs: every (agent, reward, seed) combination.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ReproduceConfig {
+    /// Independent runs (seeds `seed`, `seed + 1`, ...) per (agent, reward). 10 (paper Sec. 4:
+    /// "averaged the results over 10 independent runs"); Table 1's confidence intervals are over
+    /// these seeds.
+    pub seeds: usize,
+    /// Which agents to run, in this order. All three of Table 1: "random", "cacla", "icac".
+    pub agents: Vec<crate::agent::AgentKind>,
+    /// Which rewards to run each agent on. Both of Table 1: "dense", "sparse".
+    pub rewards: Vec<crate::task::RewardKind>,
+}
+
+impl Default for ReproduceConfig {
+    fn default() -> Self {
+        Self {
+            seeds: 10,
+            agents: crate::agent::AgentKind::ALL.to_vec(),
+            rewards: vec![
+                crate::task::RewardKind::Dense,
+                crate::task::RewardKind::Sparse,
+            ],
+        }
+    }
+}
+
+impl ReproduceConfig {
+    /// Checks every value is in its accepted range.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(1..=10_000).contains(&self.seeds) {
+            return Err(format!(
+                "seeds = {}: expected an integer in [1, 10000]",
+                self.seeds
+            ));
+        }
+        if self.agents.is_empty() {
+            return Err(
+                "agents = []: expected at least one of \"random\", \"cacla\", \"icac\"".into(),
+            );
+        }
+        if self.rewards.is_empty() {
+            return Err("rewards = []: expected at least one of \"dense\", \"sparse\"".into());
+        }
+        for (i, a) in self.agents.iter().enumerate() {
+            if self.agents[..i].contains(a) {
+                return Err(format!(
+                    "agents: \"{a}\" is listed twice: expected each at most once"
+                ));
+            }
+        }
+        for (i, r) in self.rewards.iter().enumerate() {
+            if self.rewards[..i].contains(r) {
+                return Err(format!(
+                    "rewards: \"{r}\" is listed twice: expected each at most once"
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Every value of a run.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq, Default)]
 #[serde(deny_unknown_fields, default)]
@@ -185,6 +247,8 @@ pub struct Config {
     pub sfa: crate::sfa::SfaConfig,
     /// The agents and their runs.
     pub agent: AgentRunConfig,
+    /// Which runs `reproduce` and `plan` make.
+    pub reproduce: ReproduceConfig,
 }
 
 impl Config {
@@ -229,6 +293,7 @@ impl Config {
         wrap("render", self.render.validate())?;
         wrap("sfa", self.sfa.validate())?;
         wrap("agent", self.agent.validate())?;
+        wrap("reproduce", self.reproduce.validate())?;
         if (self.sfa.input_width, self.sfa.input_height)
             != (self.render.width as usize, self.render.height as usize)
         {

@@ -19,6 +19,7 @@ pub mod eval;
 pub mod log;
 pub mod provenance;
 pub mod render;
+pub mod reproduce;
 pub mod seed;
 pub mod sfa;
 pub mod sim;

@@ -1,8 +1,8 @@
 //! The task is calibrated against the paper's Random column of Table 1 (mean ~198-201 steps,
 //! ~98% of sparse episodes reached; README "Task calibration" has the 1,000-episode figures).
-//! This checks the default config on 1,000 random episodes (as the README's figures), with
-//! bounds of about +-15% (the standard error of the mean steps is ~8; 300 episodes were too few:
-//! the heavy tail of time-outs moved the mean by up to 25%).
+//! This checks the default config on 1,000 random episodes, with bounds of about +-20%: the
+//! heavy tail of time-outs (6-9% of episodes run the full 1,000 steps) makes the mean of 1,000
+//! episodes vary between seeds (measured 188, 198, 198, 202 and 223 steps).
 
 use rand::{Rng, SeedableRng};
 use sfa_icac::config::Config;
@@ -37,9 +37,9 @@ fn random_baseline_matches_the_papers_random_column() {
         100.0 * reach
     );
     assert!(
-        (168.0..=228.0).contains(&mean_steps),
+        (160.0..=240.0).contains(&mean_steps),
         "mean steps {mean_steps}"
     );
     assert!(reach >= 0.88, "reach rate {reach}");
-    assert!((-490.0..=-365.0).contains(&dense), "dense return {dense}");
+    assert!((-520.0..=-340.0).contains(&dense), "dense return {dense}");
 }

@@ -5,6 +5,7 @@
 mod collect;
 mod eval;
 mod render;
+mod reproduce;
 mod train_agent;
 mod train_sfa;
 
@@ -63,6 +64,13 @@ enum Command {
     TrainAgent(train_agent::TrainAgentArgs),
     /// Table 1 and Fig. 2 (learning curves) from a folder of agent logs.
     Eval(eval::EvalArgs),
+    /// The whole experiment: collect, held-out collect, train-sfa, every (agent, reward, seed)
+    /// run of [reproduce] (in parallel), eval. Skips steps whose outputs are up to date, so a
+    /// stopped run continues where it was.
+    Reproduce(reproduce::ReproduceArgs),
+    /// Print the shell commands reproduce would run, one per step, to run them elsewhere (GNU
+    /// parallel, Slurm).
+    Plan(reproduce::PlanArgs),
 }
 
 /// Set by Ctrl-C; long loops poll it and close their outputs properly.
@@ -98,6 +106,8 @@ pub fn run() -> anyhow::Result<ExitCode> {
         Command::TrainSfa(args) => train_sfa::run(args),
         Command::TrainAgent(args) => train_agent::run(args),
         Command::Eval(args) => eval::run(args),
+        Command::Reproduce(args) => reproduce::run_reproduce(args),
+        Command::Plan(args) => reproduce::run_plan(args),
     }
 }
 

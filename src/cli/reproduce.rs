@@ -1,0 +1,95 @@
+//! `sfa-icac reproduce` (the whole experiment, resumable) and `sfa-icac plan` (the same steps as
+//! shell commands, to run elsewhere). The work is in [`crate::reproduce`].
+
+use super::{interrupted, ConfigArgs};
+use crate::reproduce::{plan, reproduce, ReproduceOptions};
+use anyhow::Context;
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Arguments of `reproduce`.
+#[derive(Debug, clap::Args)]
+pub struct ReproduceArgs {
+    #[command(flatten)]
+    config: ConfigArgs,
+    /// Output folder: frames.mcap, frames_heldout.mcap, sfa.model, sfa_report.json,
+    /// agents/AGENT_REWARD_sSEED.mcap, report/ (and config.toml, the effective config).
+    #[arg(long, short, default_value = "runs")]
+    out: PathBuf,
+    /// Agent runs at a time, each a child process (default: the number of cores).
+    #[arg(long, short)]
+    jobs: Option<usize>,
+}
+
+/// Arguments of `plan`.
+#[derive(Debug, clap::Args)]
+pub struct PlanArgs {
+    #[command(flatten)]
+    config: ConfigArgs,
+    /// Output folder the commands write to (as for reproduce).
+    #[arg(long, short, default_value = "runs")]
+    out: PathBuf,
+}
+
+fn exe() -> anyhow::Result<PathBuf> {
+    std::env::current_exe().context("cannot find the path of this binary")
+}
+
+pub fn run_reproduce(args: ReproduceArgs) -> anyhow::Result<ExitCode> {
+    let cfg = args.config.load()?;
+    cfg.validate(&args.config.origin())?;
+    let jobs = args
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    if jobs == 0 {
+        anyhow::bail!("--jobs 0: expected at least 1");
+    }
+    let opts = ReproduceOptions {
+        out: args.out.clone(),
+        jobs,
+        exe: exe()?,
+        command: crate::provenance::command_line(),
+    };
+    let multi = indicatif::MultiProgress::new();
+    let mut say = |line: &str| multi.suspend(|| println!("{line}"));
+    let s = reproduce(&cfg, &opts, interrupted(), &multi, &mut say)?;
+    if !s.complete {
+        println!(
+            "reproduce: interrupted; the same command continues where it stopped ({})",
+            args.out.display()
+        );
+        return Ok(ExitCode::from(130));
+    }
+    if let Some(md) = &s.markdown {
+        println!("\n{md}");
+    }
+    if s.all_skipped() {
+        println!("reproduce: every stage was skipped (all outputs up to date)");
+    }
+    println!(
+        "reproduce: report {}",
+        s.report.join("index.html").display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+pub fn run_plan(args: PlanArgs) -> anyhow::Result<ExitCode> {
+    let cfg = args.config.load()?;
+    cfg.validate(&args.config.origin())?;
+    let exe = exe()?;
+    let mut stdout = std::io::stdout().lock();
+    for line in plan(
+        &cfg,
+        args.config.config.as_deref(),
+        &args.out,
+        &exe.display().to_string(),
+    ) {
+        // Piped into `head` or `sed -n 1p`, the reader may close early: that is not an error.
+        match writeln!(stdout, "{line}") {
+            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => return Ok(ExitCode::SUCCESS),
+            r => r.context("cannot write the plan to stdout")?,
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
