@@ -84,9 +84,10 @@ pub fn checkpoint_path(out: &Path) -> PathBuf {
     out.with_file_name(format!("{name}.ckpt"))
 }
 
-/// Everything needed to continue a run between episodes.
+/// Everything needed to continue a run between episodes. Written with the agent borrowed
+/// (`A = &AnyAgent`), read back owned (`A = AnyAgent`): the same serialised form.
 #[derive(Serialize, Deserialize)]
-struct Checkpoint {
+struct Checkpoint<A> {
     agent_kind: AgentKind,
     reward: RewardKind,
     seed: u64,
@@ -97,7 +98,7 @@ struct Checkpoint {
     /// Wall time of the run so far (so `wall_time` continues).
     wall_time: f64,
     env: EnvState,
-    agent: AnyAgent,
+    agent: A,
 }
 
 /// Turns frames into observations: render the joints, SFA features, append the goal.
@@ -235,7 +236,7 @@ pub fn train_agent(
     let mut start_episode = 0u64;
     let mut wall_offset = 0.0;
     if opts.resume {
-        let ck: Checkpoint = load_checkpoint(&ckpt_path)
+        let ck: Checkpoint<AnyAgent> = load_checkpoint(&ckpt_path)
             .map_err(|e| anyhow::anyhow!("cannot resume from {}: {e}", ckpt_path.display()))?;
         if ck.agent_kind != opts.agent || ck.reward != opts.reward || ck.seed != seed {
             bail!(
@@ -484,9 +485,7 @@ fn save(
     env: &ReachEnv,
     agent: &AnyAgent,
 ) -> anyhow::Result<()> {
-    // Serialise through a borrowed view would need a second type; cloning the agent once per
-    // checkpoint is cheap next to writing it.
-    let ck = CheckpointRef {
+    let ck = Checkpoint {
         agent_kind: opts.agent,
         reward: opts.reward,
         seed: cfg.seed,
@@ -499,18 +498,4 @@ fn save(
     };
     save_checkpoint(path, &ck).with_context(|| format!("writing checkpoint {}", path.display()))?;
     Ok(())
-}
-
-/// [`Checkpoint`] with the agent borrowed (same serialised form).
-#[derive(Serialize)]
-struct CheckpointRef<'a> {
-    agent_kind: AgentKind,
-    reward: RewardKind,
-    seed: u64,
-    config_hash: String,
-    sfa_hash: String,
-    episodes_done: u64,
-    wall_time: f64,
-    env: EnvState,
-    agent: &'a AnyAgent,
 }
