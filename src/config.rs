@@ -322,7 +322,12 @@ impl Config {
 
 /// SHA-256 of a string, hex, first 16 characters.
 pub fn hash_str(s: &str) -> String {
-    let d = Sha256::digest(s.as_bytes());
+    hash_bytes(s.as_bytes())
+}
+
+/// SHA-256 of bytes, hex, first 16 characters: the one hash every output records.
+pub fn hash_bytes(bytes: &[u8]) -> String {
+    let d = Sha256::digest(bytes);
     d.iter().take(8).map(|b| format!("{b:02x}")).collect()
 }
 

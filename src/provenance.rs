@@ -59,3 +59,11 @@ pub fn temp_path(path: &Path) -> PathBuf {
 pub fn commit(tmp: &Path, path: &Path) -> std::io::Result<()> {
     std::fs::rename(tmp, path)
 }
+
+/// SHA-256 of a file's contents, hex, first 16 characters (what agent logs record as
+/// `sfa_model_hash`).
+pub fn file_hash(path: &Path) -> anyhow::Result<String> {
+    use anyhow::Context;
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    Ok(crate::config::hash_bytes(&bytes))
+}

@@ -258,15 +258,7 @@ pub fn sfa_freshness(model: &Path, frames: &Path, cfg: &Config) -> Freshness {
     Freshness::UpToDate
 }
 
-/// SHA-256 of a file, hex, first 16 characters (what agent logs record as `sfa_model_hash`).
-pub fn file_hash(path: &Path) -> anyhow::Result<String> {
-    use sha2::{Digest, Sha256};
-    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let d = Sha256::digest(&bytes);
-    Ok(d.iter().take(8).map(|b| format!("{b:02x}")).collect())
-}
-
-/// Checks one agent log. `model_hash` is the current SFA model's [`file_hash`].
+/// Checks one agent log. `model_hash` is the current SFA model's [`crate::provenance::file_hash`].
 pub fn agent_freshness(log: &Path, run: &AgentRun, cfg: &Config, model_hash: &str) -> Freshness {
     let meta = match open_log(log) {
         Ok(m) => m,
@@ -648,7 +640,7 @@ pub fn reproduce(
 
     // 4. Agent runs, as child processes.
     let runs = agent_runs(cfg);
-    let model_hash = file_hash(&layout.model())?;
+    let model_hash = crate::provenance::file_hash(&layout.model())?;
     let pb = stage_bar(multi, runs.len() as u64, "train-agent");
     let mut pending: Vec<(AgentRun, bool, String)> = Vec::new();
     let mut up_to_date = 0usize;

@@ -129,13 +129,6 @@ impl Observer {
     }
 }
 
-fn file_hash(path: &Path) -> anyhow::Result<String> {
-    use sha2::{Digest, Sha256};
-    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let d = Sha256::digest(&bytes);
-    Ok(d.iter().take(8).map(|b| format!("{b:02x}")).collect())
-}
-
 fn mean_tail(v: &[f64], n: usize) -> f64 {
     let t = &v[v.len().saturating_sub(n)..];
     if t.is_empty() {
@@ -194,7 +187,7 @@ pub fn train_agent(
                 features: vec![0.0; state_dim],
                 net,
             }),
-            file_hash(model)?,
+            crate::provenance::file_hash(model)?,
         )
     } else {
         eprintln!("random agent: no frames are rendered and no SFA features computed (it ignores observations)");
