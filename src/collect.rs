@@ -1,5 +1,6 @@
 //! collect: the paper's random walk (Sec. 4) that makes the SFA training frames. Each step every
-//! joint moves by a uniform random change of at most `max_delta_deg`, clamped to the joint box;
+//! joint moves by a random change of at most `max_delta_deg` (independent uniform draws, or with
+//! `velocity_noise_deg > 0` a change that itself random-walks), clamped to the joint box;
 //! the settled arm is rendered and both frame and arm state are logged to MCAP. Every
 //! `restart_every` steps the walk restarts from a uniformly random configuration (a new
 //! `segment`; the move there is not logged), so that the frames cover the whole joint box.
@@ -68,6 +69,9 @@ pub fn collect(
     )?;
     let mut rng = crate::seed::rng(cfg.seed, "collect/walk");
     let max_delta = cfg.collect.max_delta_deg.to_radians();
+    let accel = cfg.collect.velocity_noise_deg.to_radians();
+    let limit = std::f32::consts::FRAC_PI_2;
+    let mut velocity = [0f32; 3];
     let mut states: Vec<ArmState> = Vec::with_capacity(batch);
     let mut boxes: Vec<[BoxInstance; 4]> = Vec::with_capacity(batch);
     let mut pixels = vec![0u8; batch * frame_len];
@@ -88,8 +92,20 @@ pub fn collect(
             }
             arm.reset_to(crate::task::random_joints(&mut rng))
                 .context("physics reset")?;
+            velocity = [0.0; 3];
         } else if step > 0 {
-            let delta = [0; 3].map(|_| rng.random_range(-max_delta..=max_delta));
+            let delta = if accel > 0.0 {
+                // Persistent walk (collect.velocity_noise_deg): the change itself random-walks.
+                let target = arm.target();
+                for k in 0..3 {
+                    let v = (velocity[k] + rng.random_range(-accel..=accel))
+                        .clamp(-max_delta, max_delta);
+                    velocity[k] = if (target[k] + v).abs() > limit { -v } else { v };
+                }
+                velocity
+            } else {
+                [0; 3].map(|_| rng.random_range(-max_delta..=max_delta))
+            };
             arm.step(delta).context("physics step")?;
         }
         let q = arm.joints();

@@ -53,12 +53,21 @@ pub struct CollectConfig {
     /// 1.0 (paper Sec. 4: "max of 1 degree per joint").
     pub max_delta_deg: f32,
     /// The walk restarts from a uniformly random configuration every this many steps (0 = one
-    /// walk, the paper's literal reading). 500: a single 50K walk of <= 1-degree steps covers only
-    /// part of the joint box (measured: the shoulder never went below -33 degrees, and a held-out
-    /// walk with another seed lay mostly outside it), so the features could not generalise to the
-    /// states the agent visits. 100 walks of 500 steps from random starts cover the box; SFA never
-    /// takes a time derivative across a restart (each walk is its own sequence).
+    /// walk, the paper's literal reading). Default 0: with `velocity_noise_deg` the single walk
+    /// covers the box. (With independent steps a single 50K walk did not: the shoulder never went
+    /// below -33 degrees. Restarts every 500 steps covered it, but SFA then overfit: features
+    /// that only tell the 100 short walks apart are slow on the training frames, 5.4x slower
+    /// than on held-out frames. SFA never takes a time derivative across a restart.)
     pub restart_every: usize,
+    /// 0 = every step's change is drawn afresh (independent steps). Above 0 (ours, default
+    /// 0.25 degrees): each joint's
+    /// change is a bounded random walk itself, `d(t) = clamp(d(t-1) + U(-v, v), +-max_delta_deg)`
+    /// with `v` = this many degrees, reversed when it would leave the joint box. Every step still
+    /// moves at most `max_delta_deg`, but the walk keeps its direction for tens of steps and so
+    /// crosses the box many times in 50K steps instead of diffusing over part of it. Measured
+    /// (50K frames, default network, held-out walk with restarts): held-out/train slowness ratio
+    /// 1.46 instead of 5.4, joint readout R^2 0.28-0.82 instead of 0.20-0.83.
+    pub velocity_noise_deg: f32,
     /// Steps of the held-out walk `reproduce` collects (another seed) to check the features.
     /// 10,000: enough for stable slowness and readout figures, a fifth of the training cost.
     pub heldout_steps: usize,
@@ -69,7 +78,8 @@ impl Default for CollectConfig {
         Self {
             steps: 50_000,
             max_delta_deg: 1.0,
-            restart_every: 500,
+            restart_every: 0,
+            velocity_noise_deg: 0.25,
             heldout_steps: 10_000,
         }
     }
@@ -94,6 +104,12 @@ impl CollectConfig {
             return Err(
                 "restart_every = 1: expected 0 (never) or at least 2 steps per walk".into(),
             );
+        }
+        if !(self.velocity_noise_deg >= 0.0 && self.velocity_noise_deg <= self.max_delta_deg) {
+            return Err(format!(
+                "velocity_noise_deg = {}: expected degrees in [0, max_delta_deg = {}]",
+                self.velocity_noise_deg, self.max_delta_deg
+            ));
         }
         if !(1..=10_000_000).contains(&self.heldout_steps) {
             return Err(format!(

@@ -29,10 +29,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-/// Topic of episode records.
-pub const TOPIC_EPISODE: &str = "/episode";
-/// Topic of step records.
-pub const TOPIC_STEP: &str = "/step";
+pub use crate::log::{TOPIC_EPISODE, TOPIC_STEP};
 
 /// Number of joint-angle action components.
 const ACTION_DIM: usize = 3;
@@ -44,14 +41,47 @@ pub struct TrainAgentOptions {
     pub agent: AgentKind,
     /// Which reward.
     pub reward: RewardKind,
-    /// The SFA model (needed by ICAC and CACLA).
+    /// The SFA model (needed by ICAC and CACLA with [`Observation::Sfa`]).
     pub sfa_model: Option<PathBuf>,
+    /// What the learning agents see besides the goal.
+    pub observation: Observation,
     /// Output MCAP log.
     pub out: PathBuf,
     /// Continue from the checkpoint beside `out`.
     pub resume: bool,
     /// The command line, for the record.
     pub command: String,
+}
+
+/// What ICAC and CACLA see of the arm (the goal's coordinates are always appended).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum Observation {
+    /// The slow features of the rendered frame (the paper's system).
+    #[default]
+    Sfa,
+    /// The true joint angles, scaled to unit variance over the joint box (`q / (pi/2) * sqrt 3`):
+    /// no rendering, no SFA. A control (ours): what the learner does when the state is perfect,
+    /// so a researcher can tell a feature problem from a learning problem. `eval` leaves these
+    /// runs out of Table 1 and lists them.
+    Joints,
+}
+
+impl Observation {
+    /// The metadata value (`sfa+goal`, `joints+goal`).
+    pub fn metadata(self) -> &'static str {
+        match self {
+            Observation::Sfa => "sfa+goal",
+            Observation::Joints => "joints+goal",
+        }
+    }
+}
+
+/// Oracle state of [`Observation::Joints`].
+fn joint_state(joints: [f32; 3], out: &mut [f32]) {
+    let scale = 3f32.sqrt() / std::f32::consts::FRAC_PI_2;
+    for (o, q) in out.iter_mut().zip(joints) {
+        *o = q * scale;
+    }
 }
 
 /// What a run did.
@@ -147,8 +177,10 @@ pub fn train_agent(
     progress: &indicatif::ProgressBar,
 ) -> anyhow::Result<TrainAgentSummary> {
     let episodes = cfg.agent.episodes;
-    let needs_obs = opts.agent != AgentKind::Random;
-    let state_dim = cfg.sfa.output_dim();
+    let learner = opts.agent != AgentKind::Random;
+    let oracle = learner && opts.observation == Observation::Joints;
+    let needs_obs = learner && opts.observation == Observation::Sfa;
+    let state_dim = if oracle { 3 } else { cfg.sfa.output_dim() };
     let obs_dim = state_dim + 3;
     // Observation pipeline (not for the random agent).
     let (mut observer, sfa_hash) = if needs_obs {
@@ -189,6 +221,9 @@ pub fn train_agent(
             }),
             crate::provenance::file_hash(model)?,
         )
+    } else if oracle {
+        eprintln!("observation = joints: the agent sees the true joint angles; no frames are rendered and no SFA features computed");
+        (None, "joints".to_string())
     } else {
         eprintln!("random agent: no frames are rendered and no SFA features computed (it ignores observations)");
         (None, "none".to_string())
@@ -298,6 +333,9 @@ pub fn train_agent(
         if let Some(o) = observer.as_mut() {
             o.observe(cfg, env.joints(), goal, &mut obs)?;
         } else {
+            if oracle {
+                joint_state(env.joints(), &mut obs[..state_dim]);
+            }
             obs[state_dim..].copy_from_slice(&goal);
         }
         let (mut ret, mut intrinsic_sum, mut itm_nodes) = (0.0f64, 0.0f64, 0u64);
@@ -310,6 +348,9 @@ pub fn train_agent(
                 o.observe(cfg, env.joints(), goal, &mut next_obs)?;
             } else {
                 next_obs.copy_from_slice(&obs);
+                if oracle {
+                    joint_state(env.joints(), &mut next_obs[..state_dim]);
+                }
             }
             let info = match agent.learn(&Transition {
                 obs: &obs,
@@ -425,8 +466,8 @@ pub fn train_agent(
     extra.insert("sfa_model_hash".into(), sfa_hash.clone());
     extra.insert(
         "observation".into(),
-        if needs_obs {
-            "sfa+goal"
+        if learner {
+            opts.observation.metadata()
         } else {
             "none (random agent)"
         }

@@ -53,6 +53,7 @@ fn small_config() -> CaclaConfig {
     CaclaConfig {
         batch_size: 64,
         replay_capacity: 20_000,
+        sigma: 0.3, // the toy task's scale, not the arm's
         ..CaclaConfig::default()
     }
 }

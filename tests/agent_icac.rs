@@ -197,3 +197,47 @@ fn icac_config_validation() {
     )
     .is_err());
 }
+
+#[test]
+fn centred_intrinsic_reward_has_zero_mean_and_keeps_its_variation() {
+    let make = |center_rate: f32| {
+        let cacla = CaclaConfig {
+            batch_size: 16,
+            replay_capacity: 5000,
+            ..CaclaConfig::default()
+        };
+        let itm = ItmConfig {
+            e_max: 0.5,
+            ..ItmConfig::default()
+        };
+        let icac = IcacConfig {
+            predictor_lr: 0.05,
+            center_rate,
+            ..IcacConfig::default()
+        };
+        Icac::new(3, 2, 2, &cacla, &itm, &icac, 4).unwrap()
+    };
+    let stats = |center_rate: f32| {
+        let log = run_icac(&mut make(center_rate), 6000, 2);
+        let tail: Vec<f32> = log[2000..].iter().map(|x| x.1).collect();
+        let mean = tail.iter().sum::<f32>() / tail.len() as f32;
+        let var = tail.iter().map(|v| (v - mean).powi(2)).sum::<f32>() / tail.len() as f32;
+        (mean, var.sqrt())
+    };
+    let (raw_mean, raw_sd) = stats(0.0);
+    let (centred_mean, centred_sd) = stats(0.01);
+    eprintln!("raw {raw_mean} +- {raw_sd}; centred {centred_mean} +- {centred_sd}");
+    // the plain sum is positive on average (perception error >= 0)
+    assert!(
+        raw_mean > 0.0 && raw_mean > raw_sd * 0.1,
+        "raw mean {raw_mean}"
+    );
+    assert!(
+        centred_mean.abs() < 0.2 * raw_mean,
+        "centred mean {centred_mean} vs raw {raw_mean}"
+    );
+    assert!(
+        centred_sd > 0.3 * raw_sd,
+        "centring removed the signal: {centred_sd} vs {raw_sd}"
+    );
+}

@@ -116,3 +116,60 @@ fn interrupted_collect_closes_the_file_and_says_so() {
     let f = LogFile::open(&path).unwrap();
     assert_eq!(f.metadata().unwrap()["complete"], "false");
 }
+
+/// Largest minus smallest commanded angle, summed over the joints.
+fn range_sum(log: &sfa_icac::log::FrameLog) -> f32 {
+    (0..3)
+        .map(|k| {
+            let v = log.states.iter().map(|s| s.target[k]);
+            let (lo, hi) = v.fold((f32::MAX, f32::MIN), |(a, b), x| (a.min(x), b.max(x)));
+            hi - lo
+        })
+        .sum()
+}
+
+#[test]
+fn persistent_walk_keeps_small_steps_and_covers_more_than_independent_steps() {
+    let dir = tempfile::tempdir().unwrap();
+    let n = 2000;
+    let mut cfg = small_config(n, 9);
+    cfg.collect.restart_every = 0;
+    cfg.collect.velocity_noise_deg = 0.25;
+    let persistent = dir.path().join("p.mcap");
+    run(&cfg, &persistent);
+    cfg.collect.velocity_noise_deg = 0.0;
+    let independent = dir.path().join("i.mcap");
+    run(&cfg, &independent);
+    let (p, i) = (
+        read_frames(&persistent).unwrap(),
+        read_frames(&independent).unwrap(),
+    );
+    let (one, accel) = (1f32.to_radians(), 0.25f32.to_radians());
+    let d = |log: &sfa_icac::log::FrameLog, t: usize, k: usize| {
+        log.states[t].target[k] - log.states[t - 1].target[k]
+    };
+    let mut jumps = 0;
+    for t in 2..n {
+        for k in 0..3 {
+            let (a, b) = (d(&p, t - 1, k), d(&p, t, k));
+            assert!(
+                b.abs() <= one + 1e-6,
+                "step {t} joint {k}: {b} rad > 1 degree"
+            );
+            // The change moves by at most the velocity noise, or reverses at a joint limit.
+            assert!(
+                (b - a).abs() <= accel + 1e-5 || (b + a).abs() <= accel + 1e-5,
+                "step {t} joint {k}: change {a} -> {b}"
+            );
+            if (d(&i, t, k) - d(&i, t - 1, k)).abs() > accel + 1e-5 {
+                jumps += 1;
+            }
+        }
+    }
+    assert!(jumps > n, "independent steps should jump ({jumps} jumps)");
+    let (rp, ri) = (range_sum(&p), range_sum(&i));
+    assert!(
+        rp > 2.0 * ri,
+        "persistent walk range {rp} rad, independent {ri} rad"
+    );
+}

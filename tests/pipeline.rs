@@ -113,6 +113,7 @@ fn pipeline_runs_end_to_end_and_resume_is_exact() {
         agent: AgentKind::Icac,
         reward: RewardKind::Dense,
         sfa_model: Some(model.clone()),
+        observation: Default::default(),
         out,
         resume,
         command: "test".into(),

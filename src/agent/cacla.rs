@@ -38,7 +38,12 @@ pub struct CaclaConfig {
     /// Reward discount. Paper Sec. 4: "The reward discount was 0.99". Default 0.99.
     pub gamma: f32,
     /// Standard deviation of the Gaussian exploration noise, in action units (`[-1, 1]` = +-10
-    /// degrees). Paper Sec. 4: "standard deviation of 0.3". Default 0.3.
+    /// degrees). Paper Sec. 4: "standard deviation of 0.3" for "joint value changes", whose unit
+    /// it does not give. Our reading: radians, as the paper gives the joint box in radians
+    /// ([-pi/2, pi/2]^3): 0.3 rad = 17.19 degrees = 1.7189 action units, so most explored
+    /// actions hit the +-10-degree clamp. Default 1.7189. (The other reading, 0.3 action units
+    /// = 3 degrees, explores too little: measured with the true joint angles as state, CACLA's
+    /// last 200 dense episodes took 115 steps with it and 30 with 0.3 rad.)
     pub sigma: f32,
     /// Replay buffer capacity (most recent transitions kept). Paper Sec. 4: "the most recent
     /// 1M state transitions". Default 1,000,000.
@@ -58,7 +63,7 @@ impl Default for CaclaConfig {
             lr_actor: 0.01,
             lr_critic: 0.01,
             gamma: 0.99,
-            sigma: 0.3,
+            sigma: 1.7189,
             replay_capacity: 1_000_000,
             batch_size: 1000,
             action_bound: 1.0,

@@ -3,7 +3,7 @@
 use super::{interrupted, progress_bar, ConfigArgs};
 use crate::agent::AgentKind;
 use crate::task::RewardKind;
-use crate::train_agent::{train_agent, TrainAgentOptions};
+use crate::train_agent::{train_agent, Observation, TrainAgentOptions};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -21,6 +21,11 @@ pub struct TrainAgentArgs {
     /// SFA model from train-sfa (icac and cacla need it; random ignores it).
     #[arg(long, default_value = "runs/sfa.model")]
     sfa: PathBuf,
+    /// What icac and cacla see besides the goal: sfa (the slow features of the rendered frame,
+    /// the paper's system) or joints (the true joint angles: a control that needs no SFA model;
+    /// eval leaves such runs out of Table 1).
+    #[arg(long, value_enum, default_value_t = Observation::Sfa)]
+    observation: Observation,
     /// Episodes; overrides `agent.episodes`.
     #[arg(long)]
     episodes: Option<usize>,
@@ -47,7 +52,9 @@ pub fn run(args: TrainAgentArgs) -> anyhow::Result<ExitCode> {
     let opts = TrainAgentOptions {
         agent: args.agent,
         reward: args.reward,
-        sfa_model: (args.agent != AgentKind::Random).then_some(args.sfa),
+        sfa_model: (args.agent != AgentKind::Random && args.observation == Observation::Sfa)
+            .then_some(args.sfa),
+        observation: args.observation,
         out: out.clone(),
         resume: args.resume,
         command: crate::provenance::command_line(),

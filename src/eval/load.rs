@@ -8,8 +8,7 @@ use std::collections::BTreeMap;
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-/// Topic of the per-episode records written by `train-agent`.
-pub const TOPIC_EPISODE: &str = "/episode";
+pub use crate::log::TOPIC_EPISODE;
 
 /// The agents compared in Table 1, in the paper's column order.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
@@ -222,6 +221,11 @@ pub fn read_run(path: &Path) -> Result<Run, String> {
             get("reward")
         )
     })?;
+    if let Some(o @ "joints+goal") = get("observation") {
+        return Err(format!(
+            "metadata observation is {o:?}: a control run on the true joint angles, not a Table 1 run"
+        ));
+    }
     let seed: u64 = get("seed")
         .and_then(|s| s.trim().parse().ok())
         .ok_or_else(|| format!("metadata seed is {:?}: expected an integer", get("seed")))?;

@@ -384,6 +384,10 @@ impl FrameLog {
 pub const TOPIC_IMAGE: &str = "/camera/image";
 /// Topic of arm states.
 pub const TOPIC_ARM: &str = "/arm/state";
+/// Topic of the per-episode records written by `train-agent` (read by `eval`).
+pub const TOPIC_EPISODE: &str = "/episode";
+/// Topic of the per-step records written by `train-agent`.
+pub const TOPIC_STEP: &str = "/step";
 
 /// Reads every frame and arm state of a `collect` file; checks sizes and encoding.
 pub fn read_frames(path: &Path) -> Result<FrameLog, LogError> {
