@@ -212,3 +212,21 @@ fn quick_toml_is_a_smaller_paper_experiment() {
     assert_eq!(c.reproduce.rewards, paper.reproduce.rewards);
     assert_eq!(sfa_icac::reproduce::agent_runs(&c).len(), 18);
 }
+
+#[test]
+fn plan_without_config_is_the_built_in_quick_experiment() {
+    let text = run_ok(bin().args(["plan", "--out", "runs/q"]));
+    let quick = sfa_icac::config::Config::load(Some(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/quick.toml"),
+    ))
+    .unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    let agents =
+        quick.reproduce.seeds * quick.reproduce.agents.len() * quick.reproduce.rewards.len();
+    assert_eq!(lines.len(), 3 + agents + 1, "{text}");
+    assert!(
+        lines[0].contains(&format!("--steps {}", quick.collect.steps)),
+        "{text}"
+    );
+    assert!(lines[3].contains("--config configs/quick.toml"), "{text}");
+}

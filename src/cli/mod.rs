@@ -66,7 +66,8 @@ enum Command {
     Eval(eval::EvalArgs),
     /// The whole experiment: collect, held-out collect, train-sfa, every (agent, reward, seed)
     /// run of [reproduce] (in parallel), eval. Skips steps whose outputs are up to date, so a
-    /// stopped run continues where it was.
+    /// stopped run continues where it was. Default config: the quick experiment
+    /// (configs/quick.toml, built in); --config configs/paper.toml for the paper's size.
     Reproduce(reproduce::ReproduceArgs),
     /// Print the shell commands reproduce would run, one per step, to run them elsewhere (GNU
     /// parallel, Slurm).

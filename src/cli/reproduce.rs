@@ -1,18 +1,58 @@
 //! `sfa-icac reproduce` (the whole experiment, resumable) and `sfa-icac plan` (the same steps as
 //! shell commands, to run elsewhere). The work is in [`crate::reproduce`].
 
-use super::{interrupted, ConfigArgs};
+use super::interrupted;
+use crate::config::Config;
 use crate::reproduce::{plan, reproduce, ReproduceOptions};
 use anyhow::Context;
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+/// The quick experiment, built into the binary: what `reproduce` and `plan` run without
+/// `--config` (a new user's first run, ~15 minutes on 2 cores).
+pub const QUICK_TOML: &str = include_str!("../../configs/quick.toml");
+/// Where the built-in quick config lives in the repository (printed by `plan`).
+pub const QUICK_PATH: &str = "configs/quick.toml";
+
+/// `--config` and `--seed` of `reproduce` and `plan`: their default is the quick experiment,
+/// not the paper's size.
+#[derive(Debug, clap::Args)]
+pub struct ExperimentConfigArgs {
+    /// TOML config (default: configs/quick.toml, built in: 20K frames, 300 episodes, 3 seeds;
+    /// configs/paper.toml is the paper's full size).
+    #[arg(long, short)]
+    config: Option<PathBuf>,
+    /// Master seed; overrides the config's `seed`. Every random stream derives from it.
+    #[arg(long)]
+    seed: Option<u64>,
+}
+
+impl ExperimentConfigArgs {
+    fn load(&self) -> anyhow::Result<Config> {
+        let mut cfg = match &self.config {
+            Some(path) => Config::load(Some(path))?,
+            None => Config::from_toml(QUICK_TOML, &format!("{QUICK_PATH} (built in)"))?,
+        };
+        if let Some(seed) = self.seed {
+            cfg.seed = seed;
+        }
+        Ok(cfg)
+    }
+
+    fn origin(&self) -> String {
+        self.config.as_ref().map_or_else(
+            || format!("{QUICK_PATH} (built in)"),
+            |p| p.display().to_string(),
+        )
+    }
+}
+
 /// Arguments of `reproduce`.
 #[derive(Debug, clap::Args)]
 pub struct ReproduceArgs {
     #[command(flatten)]
-    config: ConfigArgs,
+    config: ExperimentConfigArgs,
     /// Output folder: frames.mcap, frames_heldout.mcap, sfa.model, sfa_report.json,
     /// agents/AGENT_REWARD_sSEED.mcap, report/ (and config.toml, the effective config).
     #[arg(long, short, default_value = "runs")]
@@ -26,7 +66,7 @@ pub struct ReproduceArgs {
 #[derive(Debug, clap::Args)]
 pub struct PlanArgs {
     #[command(flatten)]
-    config: ConfigArgs,
+    config: ExperimentConfigArgs,
     /// Output folder the commands write to (as for reproduce).
     #[arg(long, short, default_value = "runs")]
     out: PathBuf,
@@ -81,7 +121,13 @@ pub fn run_plan(args: PlanArgs) -> anyhow::Result<ExitCode> {
     let mut stdout = std::io::stdout().lock();
     for line in plan(
         &cfg,
-        args.config.config.as_deref(),
+        // Without --config the commands name the repository's copy of the built-in file.
+        Some(
+            args.config
+                .config
+                .as_deref()
+                .unwrap_or(std::path::Path::new(QUICK_PATH)),
+        ),
         &args.out,
         &exe.display().to_string(),
     ) {
