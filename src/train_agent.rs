@@ -254,6 +254,15 @@ pub fn train_agent(
         command: opts.command.clone(),
     };
     let ckpt_path = checkpoint_path(&opts.out);
+    // Check before the new log's temporary file replaces anything.
+    if opts.resume && !opts.out.exists() {
+        bail!(
+            "cannot resume: the interrupted log {} is missing. A run stopped by Ctrl-C, SIGTERM or \
+             SIGHUP closes its log there; one killed outright leaves only an unfinished temporary \
+             file, and must be rerun without --resume",
+            opts.out.display()
+        );
+    }
     let mut writer = LogWriter::create(&opts.out, provenance)?;
     writer.add_channel(TOPIC_EPISODE, "sfa_icac.Episode", EPISODE_SCHEMA)?;
     writer.add_channel(TOPIC_STEP, "sfa_icac.Step", STEP_SCHEMA)?;

@@ -120,6 +120,16 @@ fn render_writes_png_and_upscaled_copy() {
 
 #[test]
 fn ctrl_c_during_collect_leaves_a_closed_file_marked_incomplete() {
+    interrupted_collect("-INT");
+}
+
+#[test]
+fn sigterm_during_collect_closes_the_file_like_ctrl_c() {
+    // What a cluster's time limit or `kill` sends.
+    interrupted_collect("-TERM");
+}
+
+fn interrupted_collect(signal: &str) {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("f.mcap");
     let mut child = bin()
@@ -143,7 +153,7 @@ fn ctrl_c_during_collect_leaves_a_closed_file_marked_incomplete() {
         std::thread::sleep(std::time::Duration::from_millis(50));
     }
     let ok = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
+        .args([signal, &child.id().to_string()])
         .status()
         .unwrap();
     assert!(ok.success());

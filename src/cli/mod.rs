@@ -74,7 +74,9 @@ enum Command {
     Plan(reproduce::PlanArgs),
 }
 
-/// Set by Ctrl-C; long loops poll it and close their outputs properly.
+/// Set by Ctrl-C, SIGTERM or SIGHUP (ctrlc's `termination` feature: a cluster's time limit
+/// or a closed terminal stops a run as cleanly as Ctrl-C); long loops poll it and close their
+/// outputs properly.
 pub fn interrupted() -> &'static AtomicBool {
     static FLAG: OnceLock<AtomicBool> = OnceLock::new();
     FLAG.get_or_init(|| AtomicBool::new(false))
