@@ -82,6 +82,10 @@ fn run_icac(agent: &mut Icac, steps: usize, seed: u64) -> Vec<(f32, f32, usize)>
 }
 
 fn small_icac(seed: u64) -> Icac {
+    small_icac_centred(seed, IcacConfig::default().center_rate)
+}
+
+fn small_icac_centred(seed: u64, center_rate: f32) -> Icac {
     let cacla = CaclaConfig {
         batch_size: 16,
         replay_capacity: 5000,
@@ -93,6 +97,7 @@ fn small_icac(seed: u64) -> Icac {
     };
     let icac = IcacConfig {
         predictor_lr: 0.05,
+        center_rate,
         ..IcacConfig::default()
     };
     Icac::new(3, 2, 2, &cacla, &itm, &icac, seed).unwrap()
@@ -200,25 +205,8 @@ fn icac_config_validation() {
 
 #[test]
 fn centred_intrinsic_reward_has_zero_mean_and_keeps_its_variation() {
-    let make = |center_rate: f32| {
-        let cacla = CaclaConfig {
-            batch_size: 16,
-            replay_capacity: 5000,
-            ..CaclaConfig::default()
-        };
-        let itm = ItmConfig {
-            e_max: 0.5,
-            ..ItmConfig::default()
-        };
-        let icac = IcacConfig {
-            predictor_lr: 0.05,
-            center_rate,
-            ..IcacConfig::default()
-        };
-        Icac::new(3, 2, 2, &cacla, &itm, &icac, 4).unwrap()
-    };
     let stats = |center_rate: f32| {
-        let log = run_icac(&mut make(center_rate), 6000, 2);
+        let log = run_icac(&mut small_icac_centred(4, center_rate), 6000, 2);
         let tail: Vec<f32> = log[2000..].iter().map(|x| x.1).collect();
         let mean = tail.iter().sum::<f32>() / tail.len() as f32;
         let var = tail.iter().map(|v| (v - mean).powi(2)).sum::<f32>() / tail.len() as f32;
