@@ -206,8 +206,12 @@ fn quick_toml_is_a_smaller_paper_experiment() {
     let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/quick.toml");
     let c = sfa_icac::config::Config::load(Some(&p)).unwrap_or_else(|e| panic!("{e}"));
     let paper = sfa_icac::config::Config::default();
-    assert!(c.collect.steps < paper.collect.steps);
+    // The paper's frames and SFA model (so a later paper-size reproduce reuses them), fewer
+    // episodes and seeds.
+    assert_eq!(c.collect, paper.collect);
+    assert_eq!(c.sfa, paper.sfa);
     assert!(c.agent.episodes < paper.agent.episodes);
+    assert!(c.reproduce.seeds < paper.reproduce.seeds);
     assert_eq!(c.reproduce.agents, paper.reproduce.agents);
     assert_eq!(c.reproduce.rewards, paper.reproduce.rewards);
     assert_eq!(sfa_icac::reproduce::agent_runs(&c).len(), 18);
