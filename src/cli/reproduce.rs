@@ -19,7 +19,7 @@ pub const QUICK_PATH: &str = "configs/quick.toml";
 /// not the paper's size.
 #[derive(Debug, clap::Args)]
 pub struct ExperimentConfigArgs {
-    /// TOML config (default: configs/quick.toml, built in: 20K frames, 300 episodes, 3 seeds;
+    /// TOML config (default: configs/quick.toml, built in: 50K frames, 500 episodes, 3 seeds;
     /// configs/paper.toml is the paper's full size).
     #[arg(long, short)]
     config: Option<PathBuf>,
