@@ -29,7 +29,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-pub use crate::log::{TOPIC_EPISODE, TOPIC_STEP};
+use crate::log::{TOPIC_EPISODE, TOPIC_STEP};
 
 /// Number of joint-angle action components.
 const ACTION_DIM: usize = 3;

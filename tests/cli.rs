@@ -4,14 +4,11 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
-fn bin() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_sfa-icac"));
-    c.env("NODEVICE_SELECT", "1");
-    c
-}
+mod common;
+use common::bin;
 
 fn smoke() -> String {
-    format!("{}/configs/smoke.toml", env!("CARGO_MANIFEST_DIR"))
+    common::smoke_path().display().to_string()
 }
 
 fn stderr(o: &Output) -> String {
@@ -169,4 +166,47 @@ fn interrupted_collect(signal: &str) {
     assert!(frames > 0 && frames < 2_000_000);
     assert_eq!(f.message_count("/camera/image") as usize, frames);
     assert!(!tmp.exists());
+}
+
+#[test]
+fn joints_observation_runs_without_a_model_and_eval_leaves_it_out() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("cacla_dense_s0.mcap");
+    let o = bin()
+        .args([
+            "train-agent",
+            "--config",
+            &smoke(),
+            "--agent",
+            "cacla",
+            "--reward",
+            "dense",
+            "--observation",
+            "joints",
+            "--sfa",
+            "/no/such/model",
+            "--out",
+        ])
+        .arg(&log)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let meta = sfa_icac::log::LogFile::open(&log)
+        .unwrap()
+        .metadata()
+        .unwrap();
+    assert_eq!(meta["observation"], "joints+goal");
+    assert_eq!(meta["complete"], "true");
+    let e = bin()
+        .args(["eval", "--runs"])
+        .arg(dir.path())
+        .arg("--out")
+        .arg(dir.path().join("report"))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&e.stdout).into_owned() + &stderr(&e);
+    assert!(
+        text.contains("left out") && text.contains("true joint angles"),
+        "{text}"
+    );
 }

@@ -8,28 +8,11 @@ use sfa_icac::log::{EpisodeRecord, LogFile, StepRecord};
 use sfa_icac::task::RewardKind;
 use sfa_icac::train_agent::{train_agent, TrainAgentOptions};
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_sfa-icac"))
-}
-
-fn smoke_path() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/smoke.toml")
-}
-
-fn run_ok(c: &mut Command) -> String {
-    let o = c.output().unwrap();
-    assert!(
-        o.status.success(),
-        "{:?} failed:\n{}",
-        c,
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
+mod common;
+use common::{bin, run_ok, smoke_path};
 
 fn episodes(path: &Path) -> (Vec<EpisodeRecord>, Vec<StepRecord>) {
     let f = LogFile::open(path).unwrap();

@@ -7,25 +7,8 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::SystemTime;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_sfa-icac"))
-}
-
-fn smoke_path() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/smoke.toml")
-}
-
-fn run_ok(c: &mut Command) -> String {
-    let o = c.output().unwrap();
-    assert!(
-        o.status.success(),
-        "{:?} failed:\nstdout:\n{}\nstderr:\n{}",
-        c,
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
+mod common;
+use common::{bin, run_ok, smoke_path};
 
 fn reproduce(config: &Path, out: &Path) -> String {
     run_ok(
@@ -36,6 +19,15 @@ fn reproduce(config: &Path, out: &Path) -> String {
             .arg(out),
     )
 }
+
+/// The stages `reproduce` reports, in order.
+const STAGES: [&str; 5] = [
+    "collect",
+    "collect-heldout",
+    "train-sfa",
+    "train-agent",
+    "eval",
+];
 
 const RUNS: usize = 6; // 3 agents x 2 rewards x 1 seed in configs/smoke.toml
 
@@ -77,13 +69,7 @@ fn reproduce_runs_skips_and_reruns_what_a_change_affects() {
 
     // 1. End to end.
     let first = reproduce(&smoke_path(), &out);
-    for stage in [
-        "collect",
-        "collect-heldout",
-        "train-sfa",
-        "train-agent",
-        "eval",
-    ] {
+    for stage in STAGES {
         assert!(
             line_of(&first, stage).contains("ran"),
             "{stage} should have run:\n{first}"
@@ -109,13 +95,7 @@ fn reproduce_runs_skips_and_reruns_what_a_change_affects() {
         second.contains("every stage was skipped"),
         "second run did work:\n{second}"
     );
-    for stage in [
-        "collect",
-        "collect-heldout",
-        "train-sfa",
-        "train-agent",
-        "eval",
-    ] {
+    for stage in STAGES {
         assert!(line_of(&second, stage).contains("skipped"), "{second}");
     }
     assert_eq!(before, mtimes(&out), "a skipped run modified outputs");

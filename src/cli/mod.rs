@@ -37,7 +37,16 @@ pub struct ConfigArgs {
 
 impl ConfigArgs {
     fn load(&self) -> anyhow::Result<Config> {
-        let mut cfg = Config::load(self.config.as_deref())?;
+        self.load_or(None)
+    }
+
+    /// Like `load`, but without `--config` reads `builtin` (TOML text, its name in errors)
+    /// instead of the built-in paper values.
+    fn load_or(&self, builtin: Option<(&str, &str)>) -> anyhow::Result<Config> {
+        let mut cfg = match (&self.config, builtin) {
+            (None, Some((text, name))) => Config::from_toml(text, name)?,
+            (path, _) => Config::load(path.as_deref())?,
+        };
         if let Some(seed) = self.seed {
             cfg.seed = seed;
         }
@@ -45,10 +54,14 @@ impl ConfigArgs {
     }
 
     fn origin(&self) -> String {
+        self.origin_or("(built-in default)")
+    }
+
+    /// The config's name in messages; `builtin` when there is no `--config`.
+    fn origin_or(&self, builtin: &str) -> String {
         self.config
             .as_ref()
-            .map(|p| p.display().to_string())
-            .unwrap_or_else(|| "(built-in default)".into())
+            .map_or_else(|| builtin.to_string(), |p| p.display().to_string())
     }
 }
 

@@ -1,7 +1,7 @@
 //! `sfa-icac reproduce` (the whole experiment, resumable) and `sfa-icac plan` (the same steps as
 //! shell commands, to run elsewhere). The work is in [`crate::reproduce`].
 
-use super::interrupted;
+use super::{interrupted, ConfigArgs};
 use crate::config::Config;
 use crate::reproduce::{plan, reproduce, ReproduceOptions};
 use anyhow::Context;
@@ -29,22 +29,20 @@ pub struct ExperimentConfigArgs {
 }
 
 impl ExperimentConfigArgs {
-    fn load(&self) -> anyhow::Result<Config> {
-        let mut cfg = match &self.config {
-            Some(path) => Config::load(Some(path))?,
-            None => Config::from_toml(QUICK_TOML, &format!("{QUICK_PATH} (built in)"))?,
-        };
-        if let Some(seed) = self.seed {
-            cfg.seed = seed;
+    fn args(&self) -> ConfigArgs {
+        ConfigArgs {
+            config: self.config.clone(),
+            seed: self.seed,
         }
-        Ok(cfg)
+    }
+
+    fn load(&self) -> anyhow::Result<Config> {
+        self.args()
+            .load_or(Some((QUICK_TOML, &format!("{QUICK_PATH} (built in)"))))
     }
 
     fn origin(&self) -> String {
-        self.config.as_ref().map_or_else(
-            || format!("{QUICK_PATH} (built in)"),
-            |p| p.display().to_string(),
-        )
+        self.args().origin_or(&format!("{QUICK_PATH} (built in)"))
     }
 }
 

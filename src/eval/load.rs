@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-pub use crate::log::TOPIC_EPISODE;
+use crate::log::TOPIC_EPISODE;
 
 /// The agents compared in Table 1, in the paper's column order.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
@@ -221,9 +221,10 @@ pub fn read_run(path: &Path) -> Result<Run, String> {
             get("reward")
         )
     })?;
-    if let Some(o @ "joints+goal") = get("observation") {
+    let joints = crate::train_agent::Observation::Joints.metadata();
+    if get("observation") == Some(joints) {
         return Err(format!(
-            "metadata observation is {o:?}: a control run on the true joint angles, not a Table 1 run"
+            "metadata observation is {joints:?}: a control run on the true joint angles, not a Table 1 run"
         ));
     }
     let seed: u64 = get("seed")
