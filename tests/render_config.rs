@@ -27,6 +27,30 @@ fn invalid_fields_are_named() {
     expect_err(RenderConfig { batch: 0, ..d() }, "batch");
     expect_err(
         RenderConfig {
+            supersample: 0,
+            ..d()
+        },
+        "supersample",
+    );
+    // 64 frames of 64x64 at 8x8 samples per pixel need a 4096 px atlas side: fine; 16x is not
+    expect_err(
+        RenderConfig {
+            supersample: 9,
+            ..d()
+        },
+        "supersample",
+    );
+    expect_err(
+        RenderConfig {
+            width: 256,
+            height: 256,
+            supersample: 8,
+            ..d()
+        },
+        "batch",
+    );
+    expect_err(
+        RenderConfig {
             batch: 1024,
             width: 1024,
             ..d()

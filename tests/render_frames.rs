@@ -303,3 +303,73 @@ fn wrong_output_length_is_an_error() {
         Err(RenderError::OutputSize { .. })
     ));
 }
+
+#[test]
+fn supersampled_frame_is_the_box_filtered_large_frame() {
+    // supersample 2 at 64x64 must equal rendering 128x128 and averaging 2x2 blocks (rounded),
+    // one by one and in a batch (odd batch: a partial last atlas row).
+    let ss = RenderConfig {
+        supersample: 2,
+        batch: 5,
+        ..RenderConfig::default()
+    };
+    let big = RenderConfig {
+        width: 128,
+        height: 128,
+        supersample: 1,
+        batch: 5,
+        ..RenderConfig::default()
+    };
+    let (mut rs, mut rb) = (renderer(&ss), renderer(&big));
+    assert_eq!(rs.frame_len(), 64 * 64);
+    let poses = random_poses(7, 11);
+    let frames: Vec<&[BoxInstance]> = poses.iter().map(|p| &p[..]).collect();
+    let mut batch = vec![0u8; frames.len() * 64 * 64];
+    rs.render_batch(&frames, &mut batch).unwrap();
+    let mut smooth_levels = 0;
+    for (k, boxes) in frames.iter().enumerate() {
+        let large = frame(&mut rb, boxes);
+        let want: Vec<u8> = (0..64 * 64)
+            .map(|i| {
+                let (r, c) = (i / 64 * 2, i % 64 * 2);
+                let s: u32 = [(r, c), (r, c + 1), (r + 1, c), (r + 1, c + 1)]
+                    .iter()
+                    .map(|&(y, x)| u32::from(large[y * 128 + x]))
+                    .sum();
+                ((s + 2) / 4) as u8
+            })
+            .collect();
+        let one = frame(&mut rs, boxes);
+        assert_eq!(one, want, "pose {k}: render_one");
+        assert_eq!(
+            &batch[k * 4096..(k + 1) * 4096],
+            &want[..],
+            "pose {k}: batch"
+        );
+        // edges now have intermediate grey levels that the 1-sample render never produces
+        let plain = frame(&mut renderer(&RenderConfig::default()), boxes);
+        let levels = |f: &[u8]| f.iter().collect::<std::collections::BTreeSet<_>>().len();
+        smooth_levels += usize::from(levels(&one) > levels(&plain));
+    }
+    assert!(
+        smooth_levels >= 6,
+        "{smooth_levels} of 7 frames gained grey levels"
+    );
+}
+
+#[test]
+fn half_turn_of_the_yaw_with_mirrored_pitches_gives_the_same_image() {
+    // The square links are symmetric under a half turn, so (q0, q1, q2) and (q0 - pi, -q1, -q2)
+    // are the same picture; at the yaw limit both lie in the joint box. This is why no image
+    // feature can read sin q0 out everywhere (examples/readout_ceiling.rs).
+    let mut r = renderer(&RenderConfig::default());
+    let h = std::f32::consts::FRAC_PI_2;
+    let a = frame(&mut r, &arm_like_boxes([h, 0.5, 0.3]));
+    let b = frame(&mut r, &arm_like_boxes([-h, -0.5, -0.3]));
+    let same = a.iter().zip(&b).filter(|(x, y)| x == y).count();
+    assert!(same >= 64 * 64 - 4, "only {same} of 4096 pixels agree");
+    // away from the limit the mirrored pose is another picture
+    let c = frame(&mut r, &arm_like_boxes([1.2, 0.5, 0.3]));
+    let d = frame(&mut r, &arm_like_boxes([-1.2, -0.5, -0.3]));
+    assert!(c.iter().zip(&d).filter(|(x, y)| x != y).count() > 100);
+}

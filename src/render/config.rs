@@ -9,6 +9,14 @@ use super::math;
 pub const MAX_FRAME_SIDE: u32 = 1024;
 /// Largest `batch` accepted by [`RenderConfig::validate`].
 pub const MAX_BATCH: u32 = 1024;
+/// Largest `supersample` accepted by [`RenderConfig::validate`].
+pub const MAX_SUPERSAMPLE: u32 = 8;
+/// Default [`RenderConfig::supersample`]: 1, one sample per pixel, as a plain camera sensor.
+/// Measured with 2 on the paper's 50K-frame walk: the slow features get slower (Delta halved)
+/// and the elbow readout better (R^2 sin/cos q2 0.52/0.23 -> 0.63/0.45), but the base-yaw
+/// readout worse (sin q0 0.60 -> 0.52), CACLA learned no better from them, and every frame
+/// costs 4x the pixels.
+pub const DEFAULT_SUPERSAMPLE: u32 = 1;
 /// Largest atlas side (pixels) accepted by [`RenderConfig::validate`]; wgpu's default
 /// `max_texture_dimension_2d`, so any conforming device can hold the atlas.
 pub const MAX_ATLAS_SIDE: u32 = 8192;
@@ -60,6 +68,11 @@ pub struct RenderConfig {
     /// Luminance of the background (where no floor or box is seen), 0..1. Default 0.1: dark, so
     /// the horizon region differs from both floor and arm.
     pub background: f32,
+    /// Supersampling factor: each frame is rasterised at `supersample` times the width and
+    /// height and every output pixel is the mean of its `supersample^2` samples (a box filter,
+    /// rounded to the nearest grey level). 1 = one sample per pixel (aliased edges).
+    /// See [`DEFAULT_SUPERSAMPLE`] for the default and why.
+    pub supersample: u32,
     /// Frames per atlas (one submit, one copy, one readback) in `render_batch`. Default 64:
     /// measured ~25,000 frames/s on lavapipe for 16..64 frames per atlas versus ~4,000 frames/s
     /// for one frame per submit; 64 frames of 64x64 R8 is a 512x512 atlas (256 KiB).
@@ -82,6 +95,7 @@ impl Default for RenderConfig {
             floor_albedo: 0.4,
             floor_size: 3.0,
             background: 0.1,
+            supersample: DEFAULT_SUPERSAMPLE,
             batch: 64,
         }
     }
@@ -115,16 +129,27 @@ impl RenderConfig {
                 self.batch
             ));
         }
-        let (cols, rows) = self.atlas_grid();
-        if cols * self.width > MAX_ATLAS_SIDE || rows * self.height > MAX_ATLAS_SIDE {
+        if !(1..=MAX_SUPERSAMPLE).contains(&self.supersample) {
             return Err(format!(
-                "batch {} of {}x{} frames needs a {}x{} px atlas; each side must be <= \
-                 {MAX_ATLAS_SIDE}: lower batch",
+                "supersample must be in 1..={MAX_SUPERSAMPLE} samples per pixel side, got {}",
+                self.supersample
+            ));
+        }
+        let (cols, rows) = self.atlas_grid();
+        let (rw, rh) = (
+            self.width * self.supersample,
+            self.height * self.supersample,
+        );
+        if cols * rw > MAX_ATLAS_SIDE || rows * rh > MAX_ATLAS_SIDE {
+            return Err(format!(
+                "batch {} of {}x{} frames (rasterised at {rw}x{rh}, supersample {}) needs a \
+                 {}x{} px atlas; each side must be <= {MAX_ATLAS_SIDE}: lower batch or supersample",
                 self.batch,
                 self.width,
                 self.height,
-                cols * self.width,
-                rows * self.height
+                self.supersample,
+                cols * rw,
+                rows * rh
             ));
         }
         for (name, v) in [
@@ -182,6 +207,17 @@ impl RenderConfig {
             ));
         }
         Ok(())
+    }
+
+    /// The configuration the rasteriser works at: `width` and `height` multiplied by
+    /// `supersample`, one sample per pixel; everything else unchanged.
+    pub fn raster(&self) -> RenderConfig {
+        RenderConfig {
+            width: self.width * self.supersample,
+            height: self.height * self.supersample,
+            supersample: 1,
+            ..self.clone()
+        }
     }
 
     /// Bytes in one mono8 frame: `width * height`.

@@ -270,6 +270,10 @@ fn create_init_buffer(
 /// Offscreen renderer of box scenes to mono8 frames. Create once, render many frames.
 pub struct Renderer {
     cfg: RenderConfig,
+    /// `cfg` at the supersampled size ([`RenderConfig::raster`]): what the GPU renders.
+    raster: RenderConfig,
+    /// Per output pixel of a frame, the sum of its samples (reused by the readback).
+    sums: Vec<u32>,
     info: wgpu::AdapterInfo,
     device: wgpu::Device,
     queue: wgpu::Queue,
@@ -311,8 +315,11 @@ impl Renderer {
     /// Validates `cfg`, picks an adapter (Vulkan first, GL only if Vulkan has none), creates the
     /// device, pipelines and targets. Fails with [`RenderError::NoAdapter`] (which says to run
     /// `scripts/setup.sh`) when there is neither a GPU nor lavapipe.
-    pub fn new(cfg: &RenderConfig) -> Result<Self, RenderError> {
-        cfg.validate().map_err(RenderError::InvalidConfig)?;
+    pub fn new(out_cfg: &RenderConfig) -> Result<Self, RenderError> {
+        out_cfg.validate().map_err(RenderError::InvalidConfig)?;
+        // Everything on the GPU works at the supersampled size; only the readback averages.
+        let raster = out_cfg.raster();
+        let cfg = &raster;
         let adapter = request_adapter(wgpu::Backends::VULKAN)
             .or_else(|| request_adapter(wgpu::Backends::GL))
             .ok_or_else(|| RenderError::NoAdapter {
@@ -466,7 +473,8 @@ impl Renderer {
             t.paint_background(&device, &queue, &floor_pipeline, &bind_group, cfg);
         }
         Ok(Self {
-            cfg: cfg.clone(),
+            cfg: out_cfg.clone(),
+            raster,
             info,
             device,
             queue,
@@ -476,6 +484,7 @@ impl Renderer {
             instances,
             instance_capacity,
             staging: Vec::with_capacity(instance_capacity),
+            sums: vec![0; out_cfg.frame_len()],
             single,
             atlas,
             map_state: Arc::new(AtomicU8::new(MAP_PENDING)),
@@ -561,7 +570,7 @@ impl Renderer {
         out: &mut [u8],
     ) -> Result<(), RenderError> {
         let target = if use_atlas { &self.atlas } else { &self.single };
-        let (cols, w, h) = (target.cols, self.cfg.width, self.cfg.height);
+        let (cols, w, h) = (target.cols, self.raster.width, self.raster.height);
         self.staging.clear();
         for (slot, boxes) in frames.iter().enumerate() {
             let slot = slot as u32;
@@ -626,7 +635,7 @@ impl Renderer {
             for (slot, boxes) in frames.iter().enumerate() {
                 let end = first + boxes.len() as u32;
                 if end > first {
-                    target.set_frame(&mut pass, &self.cfg, slot as u32);
+                    target.set_frame(&mut pass, &self.raster, slot as u32);
                     pass.draw(0..CUBE_VERTICES, first..end);
                 }
                 first = end;
@@ -678,11 +687,30 @@ impl Renderer {
                 .map_err(|e| RenderError::Readback(format!("get_mapped_range failed: {e}")))?;
             let (w, h, bpr) = (w as usize, h as usize, target.padded_bpr as usize);
             let cols = target.cols as usize;
-            for (slot, frame) in out.chunks_exact_mut(w * h).enumerate() {
+            let s = self.cfg.supersample as usize;
+            let ow = self.cfg.width as usize;
+            let frame_len = self.cfg.frame_len();
+            for (slot, frame) in out.chunks_exact_mut(frame_len).enumerate() {
                 let (x0, y0) = ((slot % cols) * w, (slot / cols) * h);
-                for (r, row) in frame.chunks_exact_mut(w).enumerate() {
+                if s == 1 {
+                    for (r, row) in frame.chunks_exact_mut(w).enumerate() {
+                        let start = (y0 + r) * bpr + x0;
+                        row.copy_from_slice(&mapped[start..start + w]);
+                    }
+                    continue;
+                }
+                // Box filter: sum each output pixel's s x s samples, then round the mean.
+                self.sums.fill(0);
+                for r in 0..h {
                     let start = (y0 + r) * bpr + x0;
-                    row.copy_from_slice(&mapped[start..start + w]);
+                    let sums = &mut self.sums[(r / s) * ow..(r / s + 1) * ow];
+                    for (c, v) in mapped[start..start + w].iter().enumerate() {
+                        sums[c / s] += u32::from(*v);
+                    }
+                }
+                let n = (s * s) as u32;
+                for (o, sum) in frame.iter_mut().zip(&self.sums) {
+                    *o = ((sum + n / 2) / n) as u8;
                 }
             }
         }
