@@ -13,6 +13,13 @@
 //!    critic, held fixed during the step);
 //! 4. if `delta > 0`: one actor SGD step on `0.5 |actor(s) - a|^2`;
 //! 5. NaN guard on both networks.
+//!
+//! With an [`IntrinsicCritic`] (ICAC's `intrinsic_critic` switch, see
+//! [`crate::agent::IcacConfig::intrinsic_critic`]) the same steps run with two value heads, as in
+//! Burda et al. 2018 (random network distillation): `V` learns the extrinsic reward only
+//! (episodic, as above) and `V_I` the intrinsic reward only, non-episodic, on the same
+//! minibatch; the actor rule tests `delta = delta_ext + beta delta_int` (see
+//! `Cacla::learn_transition`).
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -130,6 +137,19 @@ impl CaclaConfig {
     }
 }
 
+/// A second critic trained on the intrinsic reward only (ICAC with
+/// [`crate::agent::IcacConfig::intrinsic_critic`]). Same shape as the extrinsic critic, same
+/// learning rate and minibatch.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct IntrinsicCritic {
+    /// `V_I(s)`.
+    critic: Mlp,
+    /// Discount of the intrinsic return (`gamma_I`).
+    gamma: f32,
+    /// Weight `beta` of the intrinsic TD error in the actor rule.
+    weight: f32,
+}
+
 /// Buffers reused across steps (not part of the state; rebuilt lazily after loading).
 #[derive(Clone, Debug, Default)]
 struct Scratch {
@@ -152,6 +172,10 @@ pub struct Cacla {
     rng: ChaCha8Rng,
     /// Environment steps learned from.
     steps: u64,
+    /// ICAC's separate intrinsic critic, if enabled ([`Cacla::enable_intrinsic_critic`]).
+    /// Absent from checkpoints without one (and from those older than it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    intrinsic: Option<IntrinsicCritic>,
     #[serde(skip)]
     scratch: Scratch,
 }
@@ -190,8 +214,41 @@ impl Cacla {
             replay,
             rng,
             steps: 0,
+            intrinsic: None,
             scratch,
         })
+    }
+
+    /// Adds a critic `V_I` for the intrinsic reward (discount `gamma`, actor-rule weight
+    /// `weight`) and makes the replay buffer store an intrinsic reward per transition. Only
+    /// before the first step. `V_I` is initialised from `ChaCha8Rng::seed_from_u64(seed)` on
+    /// stream 2, so actor, critic, exploration and minibatches draw what they would without it.
+    pub(crate) fn enable_intrinsic_critic(
+        &mut self,
+        gamma: f32,
+        weight: f32,
+        seed: u64,
+    ) -> Result<(), AgentError> {
+        if self.steps > 0 {
+            return Err(AgentError::InvalidConfig(
+                "intrinsic critic enabled after learning started".into(),
+            ));
+        }
+        self.replay.enable_intrinsic()?;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(2);
+        let critic = Mlp::new(&[self.obs_dim, self.config.hidden, 1], &mut rng)?;
+        self.intrinsic = Some(IntrinsicCritic {
+            critic,
+            gamma,
+            weight,
+        });
+        Ok(())
+    }
+
+    /// The intrinsic critic `V_I`, if enabled.
+    pub fn intrinsic_critic(&self) -> Option<&Mlp> {
+        self.intrinsic.as_ref().map(|h| &h.critic)
     }
 
     /// The configuration.
@@ -274,10 +331,24 @@ impl Cacla {
         Ok(())
     }
 
-    /// One CACLA step on `t` with reward `t.reward` (ICAC passes external + intrinsic).
-    /// Returns the TD error of the online transition and whether the actor was updated.
-    pub(crate) fn learn_transition(&mut self, t: &Transition) -> Result<(f32, bool), AgentError> {
+    /// One CACLA step on `t`. Returns the TD error the actor rule tested and whether the actor
+    /// was updated.
+    ///
+    /// `intrinsic`: `None` for one critic on `t.reward` (CACLA; ICAC with one critic passes
+    /// external + intrinsic in `t.reward`). `Some(r_int)` needs an [`IntrinsicCritic`]: `V` then
+    /// learns from the external `t.reward` alone and `V_I` from `r_int`, and the returned TD
+    /// error is `delta_ext + beta delta_int`.
+    pub(crate) fn learn_transition(
+        &mut self,
+        t: &Transition,
+        intrinsic: Option<f32>,
+    ) -> Result<(f32, bool), AgentError> {
         self.check_transition(t)?;
+        if intrinsic.is_some() && self.intrinsic.is_none() {
+            return Err(AgentError::InvalidConfig(
+                "an intrinsic reward was given to a CACLA without intrinsic critic".into(),
+            ));
+        }
         let gamma = self.config.gamma;
         // 1. TD error with the pre-update critic (CACLA, van Hasselt & Wiering 2007):
         //    delta = r + gamma V(s') - V(s), no bootstrap when the goal was reached.
@@ -287,15 +358,25 @@ impl Cacla {
             self.critic.forward(t.next_obs, &mut self.scratch.ws)[0]
         };
         let v = self.critic.forward(t.obs, &mut self.scratch.ws)[0];
-        let delta = t.reward + gamma * v_next - v;
+        let mut delta = t.reward + gamma * v_next - v;
+        let r_int = intrinsic.unwrap_or(0.0);
+        if let Some(h) = &self.intrinsic {
+            // Two value heads (Burda et al. 2018): the intrinsic return is non-episodic, so
+            // V_I(s') is kept even when the goal was reached:
+            //   delta_int = r_int + gamma_I V_I(s') - V_I(s),
+            //   delta     = delta_ext + beta delta_int   (what the actor rule tests).
+            let vi_next = h.critic.forward(t.next_obs, &mut self.scratch.ws)[0];
+            let vi = h.critic.forward(t.obs, &mut self.scratch.ws)[0];
+            delta += h.weight * (r_int + h.gamma * vi_next - vi);
+        }
         if !delta.is_finite() {
             return Err(AgentError::NonFinite {
                 network: "critic".into(),
             });
         }
 
-        // 2.-3. Experience-replay critic: one minibatch SGD step (paper Sec. 4).
-        self.replay.push(t)?;
+        // 2.-3. Experience-replay critic(s): one minibatch SGD step (paper Sec. 4).
+        self.replay.push_with_intrinsic(t, r_int)?;
         self.critic_step()?;
 
         // 4. CACLA actor rule: if delta > 0, move actor(s) towards the taken action a
@@ -325,12 +406,22 @@ impl Cacla {
                 network: "critic".into(),
             });
         }
+        if self
+            .intrinsic
+            .as_ref()
+            .is_some_and(|h| !h.critic.is_finite())
+        {
+            return Err(AgentError::NonFinite {
+                network: "intrinsic critic".into(),
+            });
+        }
         self.steps += 1;
         Ok((delta, updated))
     }
 
     /// One critic minibatch SGD step on `0.5 (V(s_b) - y_b)^2`, `y_b = r_b + gamma V(s'_b)`
-    /// (`V(s'_b)` dropped for terminal samples), targets from the pre-step critic.
+    /// (`V(s'_b)` dropped for terminal samples), targets from the pre-step critic; with an
+    /// [`IntrinsicCritic`], one step of `V_I` on the same minibatch too.
     fn critic_step(&mut self) -> Result<(), AgentError> {
         let sc = &mut self.scratch;
         self.replay
@@ -357,6 +448,27 @@ impl Cacla {
                 network: "critic".into(),
             });
         }
+        if let Some(h) = &mut self.intrinsic {
+            // Intrinsic critic, same minibatch, non-episodic (Burda et al. 2018): always
+            // y_b = r_int_b + gamma_I V_I(s'_b); reaching the goal does not end that return.
+            let vi_next = h.critic.forward_batch(&sc.mb.next_obs, n, &mut sc.batch_ws);
+            sc.targets.clear();
+            for (r, v) in sc.mb.intrinsic.iter().zip(vi_next) {
+                sc.targets.push(r + h.gamma * v);
+            }
+            let loss = h.critic.train_batch_towards(
+                &sc.mb.obs,
+                &sc.targets,
+                n,
+                self.config.lr_critic,
+                &mut sc.batch_ws,
+            );
+            if !loss.is_finite() {
+                return Err(AgentError::NonFinite {
+                    network: "intrinsic critic".into(),
+                });
+            }
+        }
         Ok(())
     }
 }
@@ -379,7 +491,7 @@ impl Agent for Cacla {
     }
 
     fn learn(&mut self, t: &Transition) -> Result<StepInfo, AgentError> {
-        let (td_error, actor_updated) = self.learn_transition(t)?;
+        let (td_error, actor_updated) = self.learn_transition(t, None)?;
         Ok(StepInfo {
             td_error,
             actor_updated,

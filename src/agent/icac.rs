@@ -17,7 +17,8 @@
 //!    best-matching node *before* that adaptation (novel states are far from every node);
 //! 5. `r_int = w_lp * LP + w_per * perception_error` (minus its running mean when
 //!    `center_rate > 0`, our choice: see [`IcacConfig::center_rate`]); CACLA learns from
-//!    `(s_t, a_t, r_t + r_int, s_{t+1})`.
+//!    `(s_t, a_t, r_t + r_int, s_{t+1})`, or, with [`IcacConfig::intrinsic_critic`], from
+//!    `r_t` with its critic and `r_int` with a second, non-episodic one (Burda et al. 2018).
 //!
 //! Only the first `state_dim` observation entries (the SFA output) feed the ITM and the
 //! predictors; actor and critic see the whole observation (SFA output + goal).
@@ -73,6 +74,37 @@ pub struct IcacConfig {
     /// SGD learning rate of the forward models (one step per transition). Default 0.01 (paper
     /// Sec. 4: "The learning rate was set to 0.01").
     pub predictor_lr: f32,
+    /// Give the intrinsic reward its own critic (ours, after Burda et al. 2018's two value
+    /// heads) instead of adding it to the external reward. Default false (the paper's sum).
+    /// Why: with the sum in one episodic critic, reaching the goal ends the intrinsic return
+    /// too, so curiosity and the task pull against each other (the offset that `center_rate`
+    /// fights), and the intrinsic part's noise sits in the value the actor rule tests. When on:
+    /// CACLA's critic `V` learns the external reward only (episodic, as before); a second critic
+    /// `V_I` of the same shape learns the intrinsic reward only from the same minibatch and
+    /// always bootstraps (reaching the goal does not end the intrinsic return); the actor moves
+    /// towards the taken action when `delta_ext + intrinsic_weight * delta_int > 0`.
+    #[serde(skip_serializing_if = "is_false")]
+    pub intrinsic_critic: bool,
+    /// Discount `gamma_I` of the intrinsic return (with `intrinsic_critic`). Default 0.99, the
+    /// external discount (paper Sec. 4); below 1 because that return never ends.
+    #[serde(skip_serializing_if = "is_default_intrinsic_gamma")]
+    pub intrinsic_gamma: f32,
+    /// Weight `beta` of the intrinsic TD error in the actor rule (with `intrinsic_critic`).
+    /// Default 1.0: the same weight the sum gives the intrinsic reward.
+    #[serde(skip_serializing_if = "is_default_intrinsic_weight")]
+    pub intrinsic_weight: f32,
+}
+
+// The intrinsic-critic fields are left out of the serialised config while at their defaults, so
+// configs without them keep their text and hash (and runs made before them stay up to date).
+fn is_false(v: &bool) -> bool {
+    !*v
+}
+fn is_default_intrinsic_gamma(v: &f32) -> bool {
+    *v == IcacConfig::default().intrinsic_gamma
+}
+fn is_default_intrinsic_weight(v: &f32) -> bool {
+    *v == IcacConfig::default().intrinsic_weight
 }
 
 impl Default for IcacConfig {
@@ -85,6 +117,9 @@ impl Default for IcacConfig {
             average_window: 20,
             predictor_hidden: 20,
             predictor_lr: 0.01,
+            intrinsic_critic: false,
+            intrinsic_gamma: 0.99,
+            intrinsic_weight: 1.0,
         }
     }
 }
@@ -124,6 +159,18 @@ impl IcacConfig {
             "predictor_lr",
             self.predictor_lr,
             "a number > 0",
+        )?;
+        require(
+            (0.0..1.0).contains(&self.intrinsic_gamma),
+            "intrinsic_gamma",
+            self.intrinsic_gamma,
+            "a number in [0, 1)",
+        )?;
+        require(
+            w(self.intrinsic_weight),
+            "intrinsic_weight",
+            self.intrinsic_weight,
+            "a number >= 0",
         )
     }
 }
@@ -291,7 +338,10 @@ impl Icac {
                 "state_dim = {state_dim}: expected an integer in [1, obs_dim = {obs_dim}]"
             )));
         }
-        let cacla = Cacla::new(obs_dim, action_dim, cacla, seed)?;
+        let mut cacla = Cacla::new(obs_dim, action_dim, cacla, seed)?;
+        if config.intrinsic_critic {
+            cacla.enable_intrinsic_critic(config.intrinsic_gamma, config.intrinsic_weight, seed)?;
+        }
         let itm = Itm::new(state_dim, itm).map_err(AgentError::InvalidConfig)?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         rng.set_stream(1);
@@ -425,11 +475,17 @@ impl Agent for Icac {
         } else {
             raw
         };
-        let total = Transition {
-            reward: t.reward + intrinsic,
-            ..*t
+        let (td_error, actor_updated) = if self.config.intrinsic_critic {
+            // Two critics (IcacConfig::intrinsic_critic): V on r_t, V_I on r_int.
+            self.cacla.learn_transition(t, Some(intrinsic))?
+        } else {
+            // One critic on the sum (paper Sec. 3).
+            let total = Transition {
+                reward: t.reward + intrinsic,
+                ..*t
+            };
+            self.cacla.learn_transition(&total, None)?
         };
-        let (td_error, actor_updated) = self.cacla.learn_transition(&total)?;
         Ok(StepInfo {
             td_error,
             intrinsic,
@@ -445,5 +501,174 @@ impl Agent for Icac {
 
     fn name(&self) -> &'static str {
         "icac"
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::agent::mlp::BatchWorkspace;
+    use crate::agent::ItmConfig;
+
+    fn agent(icac: IcacConfig, seed: u64) -> Icac {
+        let cacla = CaclaConfig {
+            batch_size: 8,
+            replay_capacity: 1000,
+            ..CaclaConfig::default()
+        };
+        let itm = ItmConfig {
+            e_max: 0.5,
+            ..ItmConfig::default()
+        };
+        Icac::new(3, 2, 2, &cacla, &itm, &icac, seed).unwrap()
+    }
+
+    fn with_intrinsic_critic() -> IcacConfig {
+        IcacConfig {
+            intrinsic_critic: true,
+            ..IcacConfig::default()
+        }
+    }
+
+    /// Transition `k` of a fixed stream (actions not from the actor, so that agents whose
+    /// actors differ see the same data); every 17th reaches the goal.
+    fn feed(agents: &mut [&mut Icac], steps: usize) -> Vec<f32> {
+        let mut intrinsic = Vec::new();
+        for k in 0..steps {
+            let x = (k as f32 * 0.37).sin();
+            let y = (k as f32 * 0.11).cos();
+            let obs = [x, y, 0.3];
+            let next = [x + 0.05 * y, y - 0.05 * x, 0.3];
+            let action = [(k as f32 * 0.7).sin(), (k as f32 * 0.3).cos()];
+            let terminal = k % 17 == 16;
+            let t = Transition {
+                obs: &obs,
+                action: &action,
+                reward: if terminal { 10.0 } else { -0.1 },
+                next_obs: &next,
+                terminal,
+            };
+            for (i, a) in agents.iter_mut().enumerate() {
+                let info = a.learn(&t).unwrap();
+                if i == 0 {
+                    intrinsic.push(info.intrinsic);
+                }
+            }
+        }
+        intrinsic
+    }
+
+    #[test]
+    fn intrinsic_critic_leaves_the_extrinsic_critic_to_the_external_reward() {
+        let mut on = agent(with_intrinsic_critic(), 4);
+        let mut silent = agent(
+            IcacConfig {
+                w_lp: 0.0,
+                w_per: 0.0,
+                ..with_intrinsic_critic()
+            },
+            4,
+        );
+        let mut summed = agent(IcacConfig::default(), 4);
+        let intrinsic = feed(&mut [&mut on, &mut silent, &mut summed], 300);
+        assert!(intrinsic.iter().filter(|r| r.abs() > 1e-3).count() > 100);
+        // V saw the external reward only: the same as with no intrinsic reward at all
+        assert_eq!(
+            on.cacla().critic().params(),
+            silent.cacla().critic().params()
+        );
+        // ... whereas the one-critic sum (today's ICAC) moves it
+        assert_ne!(
+            on.cacla().critic().params(),
+            summed.cacla().critic().params()
+        );
+        // V_I learned the intrinsic reward (the silent one only decays towards 0)
+        let vi = |a: &Icac| a.cacla().intrinsic_critic().unwrap().params().to_vec();
+        assert_ne!(vi(&on), vi(&silent));
+        assert!(summed.cacla().intrinsic_critic().is_none());
+        // the replay buffer keeps the two rewards apart
+        let replay = on.cacla().replay();
+        assert!(replay.stores_intrinsic() && !summed.cacla().replay().stores_intrinsic());
+        let last = replay.get(replay.len() - 1).unwrap();
+        assert_eq!(last.reward, -0.1);
+        assert_eq!(last.intrinsic, *intrinsic.last().unwrap());
+    }
+
+    #[test]
+    fn intrinsic_critic_bootstraps_at_the_goal_and_the_extrinsic_does_not() {
+        let mut a = agent(with_intrinsic_critic(), 7);
+        let (obs, next, action) = ([0.2f32, -0.4, 0.3], [1.5f32, 0.9, 0.3], [0.5f32, -0.5]);
+        let t = Transition {
+            obs: &obs,
+            action: &action,
+            reward: 10.0,
+            next_obs: &next,
+            terminal: true,
+        };
+        let (mut v, mut vi) = (
+            a.cacla().critic().clone(),
+            a.cacla().intrinsic_critic().unwrap().clone(),
+        );
+        let mut ws = Workspace::new();
+        let (v_s, v_next) = (v.forward(&obs, &mut ws)[0], v.forward(&next, &mut ws)[0]);
+        let (vi_s, vi_next) = (vi.forward(&obs, &mut ws)[0], vi.forward(&next, &mut ws)[0]);
+        let info = a.learn(&t).unwrap();
+        let r_int = info.intrinsic;
+        // the first step: perception error of s' (far from the seed node s) and no LP yet
+        assert!(r_int > 0.05, "r_int = {r_int}");
+        let (g, gi) = (0.99f32, a.config().intrinsic_gamma);
+        assert!((g * v_next).abs() > 1e-3 && (gi * vi_next).abs() > 1e-3);
+
+        // online: delta = (r - V(s)) + beta (r_int + gamma_I V_I(s') - V_I(s))
+        let expected = (10.0 - v_s) + (r_int + gi * vi_next - vi_s);
+        approx::assert_abs_diff_eq!(info.td_error, expected, epsilon = 1e-5);
+        // replay (one stored transition = the minibatch): targets r and r_int + gamma_I V_I(s')
+        // (V_I(s') as the critic step computes it, batched, for bit-identical parameters)
+        let lr = a.cacla().config().lr_critic;
+        let mut bws = BatchWorkspace::new(&v, 1);
+        let vi_next_batch = vi.forward_batch(&next, 1, &mut bws)[0];
+        approx::assert_abs_diff_eq!(vi_next_batch, vi_next, epsilon = 1e-5);
+        v.train_batch_towards(&obs, &[10.0], 1, lr, &mut bws);
+        vi.train_batch_towards(&obs, &[r_int + gi * vi_next_batch], 1, lr, &mut bws);
+        assert_eq!(a.cacla().critic().params(), v.params());
+        assert_eq!(a.cacla().intrinsic_critic().unwrap().params(), vi.params());
+    }
+
+    #[test]
+    fn intrinsic_critic_survives_a_checkpoint_and_old_checkpoints_load() {
+        use crate::agent::checkpoint::{from_checkpoint_bytes, to_checkpoint_bytes};
+        let path = std::path::Path::new("mem");
+        let mut a = agent(with_intrinsic_critic(), 5);
+        feed(&mut [&mut a], 60);
+        let mut b: Icac = from_checkpoint_bytes(&to_checkpoint_bytes(&a).unwrap(), path).unwrap();
+        feed(&mut [&mut a, &mut b], 60);
+        assert_eq!(a.cacla().critic().params(), b.cacla().critic().params());
+        assert_eq!(
+            a.cacla().intrinsic_critic().unwrap().params(),
+            b.cacla().intrinsic_critic().unwrap().params()
+        );
+        assert_eq!(a.cacla().actor().params(), b.cacla().actor().params());
+
+        // a checkpoint from before the switch (no intrinsic fields anywhere) still loads
+        let mut old = agent(IcacConfig::default(), 5);
+        feed(&mut [&mut old], 20);
+        let mut json = serde_json::to_value(&old).unwrap();
+        let strip = |v: &mut serde_json::Value, keys: &[&str]| {
+            for k in keys {
+                assert!(v.as_object_mut().unwrap().remove(*k).is_some(), "{k}");
+            }
+        };
+        // (off and at their defaults, the config's new fields are not written at all)
+        for k in ["intrinsic_critic", "intrinsic_gamma", "intrinsic_weight"] {
+            assert!(json["config"].get(k).is_none(), "{k}");
+        }
+        strip(
+            &mut json["cacla"]["replay"],
+            &["stores_intrinsic", "intrinsic"],
+        );
+        assert!(json["cacla"].get("intrinsic").is_none());
+        let back: Icac = serde_json::from_value(json).unwrap();
+        assert!(!back.config().intrinsic_critic && back.cacla().intrinsic_critic().is_none());
+        assert_eq!(back.cacla().replay().len(), 20);
     }
 }

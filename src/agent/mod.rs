@@ -61,7 +61,9 @@ pub struct Transition<'a> {
 /// What one learning step reports (for logging).
 #[derive(Clone, Copy, Debug, Default, Serialize)]
 pub struct StepInfo {
-    /// TD error `r + gamma V(s') - V(s)` of the online transition, critic before its update.
+    /// TD error `r + gamma V(s') - V(s)` of the online transition, critic before its update
+    /// (with ICAC's separate intrinsic critic: `delta_ext + beta delta_int`, what the actor rule
+    /// tests).
     pub td_error: f32,
     /// Intrinsic reward added to the external one (0 for CACLA and random).
     pub intrinsic: f32,

@@ -16,6 +16,11 @@ use super::{check_len, AgentError, Transition};
 /// so that a random sample touches ~3 adjacent cache lines. Storage grows with the number
 /// stored (a 1M-capacity buffer costs nothing up front) and is overwritten oldest-first once
 /// `capacity` is reached.
+///
+/// Optionally ([`ReplayBuffer::enable_intrinsic`], ICAC's separate intrinsic critic) a second
+/// reward per transition, the intrinsic one, is kept in a parallel column `intrinsic` (same
+/// slots as the rows). The rows keep their layout, and checkpoints written before the column
+/// existed load with it off.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct ReplayBuffer {
     obs_dim: usize,
@@ -28,6 +33,12 @@ pub struct ReplayBuffer {
     /// `len` rows of `row_len()` floats; terminal is 1.0 (goal reached) or 0.0.
     #[serde(with = "f32_blob")]
     data: Vec<f32>,
+    /// Whether the intrinsic-reward column is kept.
+    #[serde(default)]
+    stores_intrinsic: bool,
+    /// Intrinsic reward of slot `i` (`len` entries when `stores_intrinsic`, else empty).
+    #[serde(default, with = "f32_blob")]
+    intrinsic: Vec<f32>,
     /// Sampled slot indices (scratch).
     #[serde(skip)]
     idx: Vec<u32>,
@@ -48,6 +59,9 @@ pub struct MiniBatch {
     pub next_obs: Vec<f32>,
     /// `[len]`, 1.0 = terminal.
     pub terminals: Vec<f32>,
+    /// `[len]` intrinsic rewards when the buffer stores them ([`ReplayBuffer::enable_intrinsic`]),
+    /// else empty.
+    pub intrinsic: Vec<f32>,
 }
 
 /// One stored transition, borrowed from the buffer.
@@ -63,6 +77,8 @@ pub struct StoredTransition<'a> {
     pub next_obs: &'a [f32],
     /// Goal reached.
     pub terminal: bool,
+    /// Intrinsic reward (0 when the buffer does not store it).
+    pub intrinsic: f32,
 }
 
 impl ReplayBuffer {
@@ -80,8 +96,29 @@ impl ReplayBuffer {
             head: 0,
             len: 0,
             data: Vec::new(),
+            stores_intrinsic: false,
+            intrinsic: Vec::new(),
             idx: Vec::new(),
         })
+    }
+
+    /// From now on keep an intrinsic reward per transition as well (see
+    /// [`ReplayBuffer::push_with_intrinsic`]). Only on an empty buffer, so that every stored
+    /// transition has one.
+    pub fn enable_intrinsic(&mut self) -> Result<(), AgentError> {
+        if !self.is_empty() {
+            return Err(AgentError::InvalidConfig(format!(
+                "replay: intrinsic rewards enabled with {} transitions already stored",
+                self.len
+            )));
+        }
+        self.stores_intrinsic = true;
+        Ok(())
+    }
+
+    /// Whether an intrinsic reward is kept per transition.
+    pub fn stores_intrinsic(&self) -> bool {
+        self.stores_intrinsic
     }
 
     /// Floats per stored transition.
@@ -105,8 +142,18 @@ impl ReplayBuffer {
     }
 
     /// Stores a transition (with `reward` being what the learner is trained on), overwriting
-    /// the oldest one when full.
+    /// the oldest one when full. A buffer that stores intrinsic rewards records 0 for it.
     pub fn push(&mut self, t: &Transition) -> Result<(), AgentError> {
+        self.push_with_intrinsic(t, 0.0)
+    }
+
+    /// [`ReplayBuffer::push`], also recording `intrinsic` when the buffer stores it (ignored
+    /// otherwise).
+    pub fn push_with_intrinsic(
+        &mut self,
+        t: &Transition,
+        intrinsic: f32,
+    ) -> Result<(), AgentError> {
         check_len("replay obs", t.obs, self.obs_dim)?;
         check_len("replay next_obs", t.next_obs, self.obs_dim)?;
         check_len("replay action", t.action, self.action_dim)?;
@@ -118,6 +165,9 @@ impl ReplayBuffer {
             self.data.extend_from_slice(t.action);
             self.data.push(t.reward);
             self.data.push(term);
+            if self.stores_intrinsic {
+                self.intrinsic.push(intrinsic);
+            }
             self.len += 1;
         } else {
             let (d, a) = (self.obs_dim, self.action_dim);
@@ -127,6 +177,9 @@ impl ReplayBuffer {
             row[2 * d..2 * d + a].copy_from_slice(t.action);
             row[2 * d + a] = t.reward;
             row[2 * d + a + 1] = term;
+            if self.stores_intrinsic {
+                self.intrinsic[self.head] = intrinsic;
+            }
             self.head = (self.head + 1) % self.capacity;
         }
         Ok(())
@@ -154,6 +207,7 @@ impl ReplayBuffer {
             action: &row[2 * d..2 * d + a],
             reward: row[2 * d + a],
             terminal: row[2 * d + a + 1] != 0.0,
+            intrinsic: self.intrinsic.get(i).copied().unwrap_or(0.0),
         }
     }
 
@@ -168,6 +222,8 @@ impl ReplayBuffer {
         mb.actions.resize(self.action_dim * n, 0.0);
         mb.rewards.resize(n, 0.0);
         mb.terminals.resize(n, 0.0);
+        mb.intrinsic
+            .resize(if self.stores_intrinsic { n } else { 0 }, 0.0);
         // draw all indices first: the gather loop below then has independent loads
         self.idx.clear();
         if self.len <= batch {
@@ -191,6 +247,9 @@ impl ReplayBuffer {
             }
             mb.rewards[b] = row[2 * d + a];
             mb.terminals[b] = row[2 * d + a + 1];
+            if self.stores_intrinsic {
+                mb.intrinsic[b] = self.intrinsic[i as usize];
+            }
         }
     }
 }
@@ -205,6 +264,7 @@ impl MiniBatch {
             rewards: Vec::with_capacity(capacity),
             next_obs: Vec::with_capacity(obs_dim * capacity),
             terminals: Vec::with_capacity(capacity),
+            intrinsic: Vec::new(),
         }
     }
 }
