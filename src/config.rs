@@ -121,6 +121,13 @@ impl CollectConfig {
     }
 }
 
+/// Default [`AgentRunConfig::greedy_episodes`].
+const DEFAULT_GREEDY_EPISODES: usize = 100;
+
+fn is_default_greedy_episodes(v: &usize) -> bool {
+    *v == DEFAULT_GREEDY_EPISODES
+}
+
 /// One `train-agent` run: its size, what it logs, and the agents' hyper-parameters.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -136,6 +143,15 @@ pub struct AgentRunConfig {
     /// Write a checkpoint every k episodes (and when interrupted). 100: a checkpoint holds the
     /// replay buffer (up to ~170 MB at 1M transitions), so not too often.
     pub checkpoint_every: usize,
+    /// Test episodes after training (ours; the paper reports training episodes only): the
+    /// learned actor's mean action without exploration noise, no learning, new random goals,
+    /// logged on `/greedy_episode`. 100: a few seconds when the policy reaches the goal, at most
+    /// ~30 s when it never does; with the default exploration noise (17 degrees around a
+    /// +-10 degree clamp) the training episodes mostly measure the noise, these the policy.
+    /// 0 = none. Left out of the written config at its default, so earlier runs' config hashes
+    /// stay valid.
+    #[serde(skip_serializing_if = "is_default_greedy_episodes")]
+    pub greedy_episodes: usize,
     /// Actor, critic and replay (paper Sec. 3-4).
     pub cacla: crate::agent::CaclaConfig,
     /// The ITM of ICAC's multi-predictor (paper Sec. 3).
@@ -151,6 +167,7 @@ impl Default for AgentRunConfig {
             log_frames_every: 50,
             log_steps: true,
             checkpoint_every: 100,
+            greedy_episodes: DEFAULT_GREEDY_EPISODES,
             cacla: Default::default(),
             itm: Default::default(),
             icac: Default::default(),
@@ -172,6 +189,12 @@ impl AgentRunConfig {
         }
         if self.checkpoint_every == 0 {
             return Err("checkpoint_every = 0: expected an integer >= 1".into());
+        }
+        if self.greedy_episodes > 1_000_000 {
+            return Err(format!(
+                "greedy_episodes = {}: expected an integer in [0, 1000000]",
+                self.greedy_episodes
+            ));
         }
         self.cacla.validate().map_err(|e| format!("cacla.{e}"))?;
         self.itm.validate().map_err(|e| format!("itm.{e}"))?;

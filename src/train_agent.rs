@@ -29,7 +29,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use crate::log::{TOPIC_EPISODE, TOPIC_STEP};
+use crate::log::{TOPIC_EPISODE, TOPIC_GREEDY_EPISODE, TOPIC_STEP};
 
 /// Number of joint-angle action components.
 const ACTION_DIM: usize = 3;
@@ -103,6 +103,12 @@ pub struct TrainAgentSummary {
     pub bytes: u64,
     /// Whether rendering and SFA were skipped (random agent).
     pub skipped_observation: bool,
+    /// Test episodes after training (`agent.greedy_episodes`; fewer if interrupted).
+    pub greedy_episodes: usize,
+    /// Their mean steps (0 when there were none).
+    pub greedy_mean_steps: f64,
+    /// The fraction of them that reached the goal.
+    pub greedy_reach_rate: f64,
 }
 
 /// The checkpoint file for a log at `out`.
@@ -265,6 +271,7 @@ pub fn train_agent(
     }
     let mut writer = LogWriter::create(&opts.out, provenance)?;
     writer.add_channel(TOPIC_EPISODE, "sfa_icac.Episode", EPISODE_SCHEMA)?;
+    writer.add_channel(TOPIC_GREEDY_EPISODE, "sfa_icac.Episode", EPISODE_SCHEMA)?;
     writer.add_channel(TOPIC_STEP, "sfa_icac.Step", STEP_SCHEMA)?;
     writer.add_channel(TOPIC_IMAGE, "foxglove.RawImage", RAW_IMAGE_SCHEMA)?;
 
@@ -453,6 +460,59 @@ pub fn train_agent(
             )?;
         }
     }
+    // Test episodes (AgentRunConfig::greedy_episodes): the actor's mean action, no noise, no
+    // learning, new goals; only after a complete run, so a resumed run does them once.
+    let mut greedy_steps: Vec<f64> = Vec::new();
+    let mut greedy_reached = 0usize;
+    if complete && failure.is_none() {
+        for k in 0..cfg.agent.greedy_episodes as u64 {
+            if interrupt.load(Ordering::SeqCst) {
+                break;
+            }
+            let goal = env.reset()?;
+            if let Some(o) = observer.as_mut() {
+                o.observe(cfg, env.joints(), goal, &mut obs)?;
+            } else {
+                if oracle {
+                    joint_state(env.joints(), &mut obs[..state_dim]);
+                }
+                obs[state_dim..].copy_from_slice(&goal);
+            }
+            let mut ret = 0.0f64;
+            let s = loop {
+                agent.act_greedy(&obs, &mut action);
+                let s = env.step(&action)?;
+                if let Some(o) = observer.as_mut() {
+                    o.observe(cfg, env.joints(), goal, &mut obs)?;
+                } else if oracle {
+                    joint_state(env.joints(), &mut obs[..state_dim]);
+                }
+                ret += f64::from(s.reward);
+                if s.reached || s.timed_out {
+                    break s;
+                }
+            };
+            let steps = env.steps();
+            greedy_steps.push(steps as f64);
+            greedy_reached += usize::from(s.reached);
+            writer.write_json(
+                TOPIC_GREEDY_EPISODE,
+                log_time(episode + k, steps as u64),
+                &EpisodeRecord {
+                    episode: k,
+                    extrinsic_return: ret,
+                    steps: steps as u64,
+                    reached: s.reached,
+                    mean_intrinsic: 0.0,
+                    itm_nodes: 0,
+                    final_distance: f64::from(s.distance),
+                    wall_time: wall_offset + t0.elapsed().as_secs_f64(),
+                },
+            )?;
+        }
+    }
+    let greedy_mean_steps = mean_tail(&greedy_steps, greedy_steps.len());
+    let greedy_reach_rate = greedy_reached as f64 / greedy_steps.len().max(1) as f64;
     let wall = wall_offset + t0.elapsed().as_secs_f64();
     if !complete && failure.is_none() {
         // Interrupted between episodes: checkpoint so that --resume continues from here.
@@ -482,6 +542,11 @@ pub fn train_agent(
         }
         .into(),
     );
+    extra.insert("greedy_episodes".into(), greedy_steps.len().to_string());
+    extra.insert(
+        "greedy_mean_steps".into(),
+        format!("{greedy_mean_steps:.2}"),
+    );
     if let Some(f) = &failure {
         extra.insert("error".into(), f.clone());
     }
@@ -504,6 +569,9 @@ pub fn train_agent(
         complete,
         bytes,
         skipped_observation: !needs_obs,
+        greedy_episodes: greedy_steps.len(),
+        greedy_mean_steps,
+        greedy_reach_rate,
     })
 }
 

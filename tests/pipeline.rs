@@ -14,19 +14,21 @@ use std::sync::Arc;
 mod common;
 use common::{bin, run_ok, smoke_path};
 
-fn episodes(path: &Path) -> (Vec<EpisodeRecord>, Vec<StepRecord>) {
+/// Training episodes, steps and the test episodes after training (`/greedy_episode`).
+fn all_episodes(path: &Path) -> (Vec<EpisodeRecord>, Vec<StepRecord>, Vec<EpisodeRecord>) {
     let f = LogFile::open(path).unwrap();
-    let (mut eps, mut steps) = (Vec::new(), Vec::new());
+    let (mut eps, mut steps, mut greedy) = (Vec::new(), Vec::new(), Vec::new());
     f.for_each_message(|topic, _, data| {
         match topic {
             "/episode" => eps.push(serde_json::from_slice(data).unwrap()),
             "/step" => steps.push(serde_json::from_slice(data).unwrap()),
+            "/greedy_episode" => greedy.push(serde_json::from_slice(data).unwrap()),
             _ => {}
         }
         Ok(())
     })
     .unwrap();
-    (eps, steps)
+    (eps, steps, greedy)
 }
 
 /// One temp dir with smoke frames and an SFA model, shared by the tests of this file.
@@ -84,9 +86,21 @@ fn pipeline_runs_end_to_end_and_resume_is_exact() {
         assert_eq!(meta["agent"], agent);
         assert_eq!(meta["reward"], "sparse");
         assert_eq!(meta["complete"], "true");
-        let (eps, steps) = episodes(&out);
+        let (eps, steps, greedy) = all_episodes(&out);
         assert_eq!(eps.len(), 6);
+        // test episodes are not training steps: /step holds the training episodes only
         assert_eq!(steps.len() as u64, eps.iter().map(|e| e.steps).sum::<u64>());
+        // smoke: 2 test episodes of at most 100 steps, summarised in the metadata and stdout
+        assert_eq!(greedy.len(), 2, "{agent}");
+        let k: Vec<u64> = greedy.iter().map(|e| e.episode).collect();
+        assert_eq!(k, [0, 1]);
+        for e in &greedy {
+            assert!(e.steps >= 1 && e.steps <= 100 && (e.reached || e.steps == 100));
+        }
+        let mean = greedy.iter().map(|e| e.steps as f64).sum::<f64>() / 2.0;
+        assert_eq!(meta["greedy_episodes"], "2");
+        assert_eq!(meta["greedy_mean_steps"], format!("{mean:.2}"));
+        assert!(stdout.contains("2 test episodes without noise"), "{stdout}");
         assert!(!sfa_icac::train_agent::checkpoint_path(&out).exists());
     }
 
@@ -139,8 +153,8 @@ fn pipeline_runs_end_to_end_and_resume_is_exact() {
     )
     .unwrap();
     assert!(resumed.complete);
-    let (ea, sa) = episodes(&a);
-    let (eb, sb) = episodes(&b);
+    let (ea, sa, ga) = all_episodes(&a);
+    let (eb, sb, gb) = all_episodes(&b);
     let strip = |v: Vec<EpisodeRecord>| {
         v.into_iter()
             .map(|mut e| {
@@ -151,6 +165,8 @@ fn pipeline_runs_end_to_end_and_resume_is_exact() {
     };
     assert_eq!(strip(ea), strip(eb), "episode records differ after resume");
     assert_eq!(sa, sb, "step records differ after resume");
+    assert_eq!(ga.len(), 2);
+    assert_eq!(strip(ga), strip(gb), "test episodes differ after resume");
 }
 
 #[test]

@@ -66,7 +66,7 @@ pub fn run(args: TrainAgentArgs) -> anyhow::Result<ExitCode> {
     let s = train_agent(&cfg, &opts, interrupted(), &pb)?;
     pb.finish_and_clear();
     println!(
-        "train-agent: {} {} seed {}: {} episodes, {} steps in {:.1} s ({:.0} steps/s{}); last 200 episodes: mean return {:.2}, mean steps {:.1} -> {} ({}){}",
+        "train-agent: {} {} seed {}: {} episodes, {} steps in {:.1} s ({:.0} steps/s{}); last 200 episodes: mean return {:.2}, mean steps {:.1}{} -> {} ({}){}",
         args.agent,
         args.reward,
         cfg.seed,
@@ -77,6 +77,16 @@ pub fn run(args: TrainAgentArgs) -> anyhow::Result<ExitCode> {
         if s.skipped_observation { ", no rendering" } else { "" },
         s.final_mean_return,
         s.final_mean_steps,
+        if s.greedy_episodes > 0 {
+            format!(
+                "; {} test episodes without noise: mean steps {:.1}, {:.0}% reached",
+                s.greedy_episodes,
+                s.greedy_mean_steps,
+                100.0 * s.greedy_reach_rate
+            )
+        } else {
+            String::new()
+        },
         out.display(),
         super::human_bytes(s.bytes),
         if s.complete { String::new() } else { format!(" [interrupted: resume with --resume; checkpoint {}]", crate::train_agent::checkpoint_path(&out).display()) }

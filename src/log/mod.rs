@@ -388,6 +388,9 @@ pub const TOPIC_ARM: &str = "/arm/state";
 pub const TOPIC_EPISODE: &str = "/episode";
 /// Topic of the per-step records written by `train-agent`.
 pub const TOPIC_STEP: &str = "/step";
+/// Topic of the test episodes after training (greedy actor, no learning), same record as
+/// [`TOPIC_EPISODE`]; `eval` does not read them (Table 1 is over training episodes).
+pub const TOPIC_GREEDY_EPISODE: &str = "/greedy_episode";
 
 /// Reads every frame and arm state of a `collect` file; checks sizes and encoding.
 pub fn read_frames(path: &Path) -> Result<FrameLog, LogError> {
