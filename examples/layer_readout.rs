@@ -13,15 +13,10 @@ use std::path::Path;
 
 const MAX_DIMS: usize = 1200;
 
-fn targets(log: &FrameLog) -> DMatrix<f64> {
-    DMatrix::from_fn(log.len(), 6, |i, j| {
-        let q = f64::from(log.states[i].joints[j / 2]);
-        if j % 2 == 0 {
-            q.sin()
-        } else {
-            q.cos()
-        }
-    })
+/// The readout targets of every `every`-th frame.
+fn targets(log: &FrameLog, every: usize) -> DMatrix<f64> {
+    let joints: Vec<[f32; 3]> = log.states.iter().step_by(every).map(|s| s.joints).collect();
+    metrics::joint_sin_cos(&joints)
 }
 
 /// Per frame, the outputs of every layer with at most MAX_DIMS of them (others: no columns).
@@ -48,11 +43,6 @@ fn layer_outputs(net: &SfaNetwork, log: &FrameLog, every: usize) -> Vec<DMatrix<
         .collect()
 }
 
-fn subsample_targets(y: &DMatrix<f64>, every: usize) -> DMatrix<f64> {
-    let idx: Vec<usize> = (0..y.nrows()).step_by(every).collect();
-    DMatrix::from_fn(idx.len(), y.ncols(), |i, j| y[(idx[i], j)])
-}
-
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     anyhow::ensure!(args.len() == 3, "usage: layer_readout MODEL FRAMES HELDOUT");
@@ -63,8 +53,8 @@ fn main() -> anyhow::Result<()> {
     let (te, he) = (5, 1);
     let xt = layer_outputs(&net, &train, te);
     let xh = layer_outputs(&net, &held, he);
-    let yt = subsample_targets(&targets(&train), te);
-    let yh = targets(&held);
+    let yt = targets(&train, te);
+    let yh = targets(&held, he);
     println!("R^2 on held-out frames: sin q0, cos q0, sin q1, cos q1, sin q2, cos q2");
     for l in 0..xt.len() {
         if xt[l].ncols() == 0 {

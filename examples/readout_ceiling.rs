@@ -75,17 +75,6 @@ fn design(states: &[[f32; 3]], image_determined: bool, degree: usize) -> DMatrix
     DMatrix::from_fn(rows.len(), rows[0].len(), |i, j| rows[i][j])
 }
 
-fn targets(states: &[[f32; 3]]) -> DMatrix<f64> {
-    DMatrix::from_fn(states.len(), 6, |i, j| {
-        let a = f64::from(states[i][j / 2]);
-        if j % 2 == 0 {
-            a.sin()
-        } else {
-            a.cos()
-        }
-    })
-}
-
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     anyhow::ensure!(
@@ -110,7 +99,12 @@ fn main() -> anyhow::Result<()> {
     println!("R^2 on held-out frames: sin q0, cos q0, sin q1, cos q1, sin q2, cos q2");
     for (name, image) in [("joint sin/cos (check)", false), ("image-determined", true)] {
         let (xt, xh) = (design(&train, image, degree), design(&held, image, degree));
-        let r2 = metrics::linear_readout_r2(&xt, &targets(&train), &xh, &targets(&held))?;
+        let r2 = metrics::linear_readout_r2(
+            &xt,
+            &metrics::joint_sin_cos(&train),
+            &xh,
+            &metrics::joint_sin_cos(&held),
+        )?;
         let s: Vec<String> = r2.iter().map(|v| format!("{v:5.2}")).collect();
         println!("{name:>22} ({:3} terms): {}", xt.ncols(), s.join("  "));
     }
@@ -133,7 +127,12 @@ fn main() -> anyhow::Result<()> {
         y.transpose()
     };
     let (yt, yh) = (apply(&x), apply(&design(&held, true, degree).transpose()));
-    let r2 = metrics::linear_readout_r2(&yt, &targets(&full), &yh, &targets(&held))?;
+    let r2 = metrics::linear_readout_r2(
+        &yt,
+        &metrics::joint_sin_cos(&full),
+        &yh,
+        &metrics::joint_sin_cos(&held),
+    )?;
     let s: Vec<String> = r2.iter().map(|v| format!("{v:5.2}")).collect();
     println!("{:>22} ( 16 slowest): {}", "ideal SFA", s.join("  "));
     let d: Vec<String> = info.delta.iter().map(|v| format!("{v:.5}")).collect();

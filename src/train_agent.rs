@@ -165,6 +165,28 @@ impl Observer {
     }
 }
 
+/// Fills `obs` for the arm at `joints` with goal `goal`: the slow features of the rendered
+/// frame (with an observer), the scaled joint angles (`oracle`, [`Observation::Joints`]), or
+/// nothing but the goal (the random agent, which ignores its observation).
+fn observe(
+    observer: Option<&mut Observer>,
+    cfg: &Config,
+    oracle: bool,
+    joints: [f32; 3],
+    goal: [f32; 3],
+    obs: &mut [f32],
+) -> anyhow::Result<()> {
+    if let Some(o) = observer {
+        return o.observe(cfg, joints, goal, obs);
+    }
+    let state_dim = obs.len() - 3;
+    if oracle {
+        joint_state(joints, &mut obs[..state_dim]);
+    }
+    obs[state_dim..].copy_from_slice(&goal);
+    Ok(())
+}
+
 fn mean_tail(v: &[f64], n: usize) -> f64 {
     let t = &v[v.len().saturating_sub(n)..];
     if t.is_empty() {
@@ -346,28 +368,21 @@ pub fn train_agent(
         }
         let goal = env.reset()?;
         let log_frames = episode % cfg.agent.log_frames_every as u64 == 0;
-        if let Some(o) = observer.as_mut() {
-            o.observe(cfg, env.joints(), goal, &mut obs)?;
-        } else {
-            if oracle {
-                joint_state(env.joints(), &mut obs[..state_dim]);
-            }
-            obs[state_dim..].copy_from_slice(&goal);
-        }
+        observe(observer.as_mut(), cfg, oracle, env.joints(), goal, &mut obs)?;
         let (mut ret, mut intrinsic_sum, mut itm_nodes) = (0.0f64, 0.0f64, 0u64);
         let mut last_distance = env.distance();
         let mut reached = false;
         loop {
             agent.act(&obs, &mut action);
             let s = env.step(&action)?;
-            if let Some(o) = observer.as_mut() {
-                o.observe(cfg, env.joints(), goal, &mut next_obs)?;
-            } else {
-                next_obs.copy_from_slice(&obs);
-                if oracle {
-                    joint_state(env.joints(), &mut next_obs[..state_dim]);
-                }
-            }
+            observe(
+                observer.as_mut(),
+                cfg,
+                oracle,
+                env.joints(),
+                goal,
+                &mut next_obs,
+            )?;
             let info = match agent.learn(&Transition {
                 obs: &obs,
                 action: &action,
@@ -470,23 +485,12 @@ pub fn train_agent(
                 break;
             }
             let goal = env.reset()?;
-            if let Some(o) = observer.as_mut() {
-                o.observe(cfg, env.joints(), goal, &mut obs)?;
-            } else {
-                if oracle {
-                    joint_state(env.joints(), &mut obs[..state_dim]);
-                }
-                obs[state_dim..].copy_from_slice(&goal);
-            }
+            observe(observer.as_mut(), cfg, oracle, env.joints(), goal, &mut obs)?;
             let mut ret = 0.0f64;
             let s = loop {
                 agent.act_greedy(&obs, &mut action);
                 let s = env.step(&action)?;
-                if let Some(o) = observer.as_mut() {
-                    o.observe(cfg, env.joints(), goal, &mut obs)?;
-                } else if oracle {
-                    joint_state(env.joints(), &mut obs[..state_dim]);
-                }
+                observe(observer.as_mut(), cfg, oracle, env.joints(), goal, &mut obs)?;
                 ret += f64::from(s.reward);
                 if s.reached || s.timed_out {
                     break s;

@@ -108,14 +108,8 @@ fn to_matrix(rows: usize, cols: usize, data: &[f32]) -> DMatrix<f64> {
 }
 
 fn joint_targets(log: &FrameLog) -> DMatrix<f64> {
-    DMatrix::from_fn(log.len(), 6, |i, j| {
-        let q = f64::from(log.states[i].joints[j / 2]);
-        if j % 2 == 0 {
-            q.sin()
-        } else {
-            q.cos()
-        }
-    })
+    let joints: Vec<[f32; 3]> = log.states.iter().map(|s| s.joints).collect();
+    metrics::joint_sin_cos(&joints)
 }
 
 /// Trains the network on `frames` (one sequence), scores it on `heldout`, writes the model to

@@ -436,18 +436,16 @@ impl Cacla {
         for ((r, term), v) in sc.mb.rewards.iter().zip(&sc.mb.terminals).zip(v_next) {
             sc.targets.push(r + gamma * (1.0 - term) * v);
         }
-        let loss = self.critic.train_batch_towards(
+        let lr = self.config.lr_critic;
+        fit_batch(
+            &mut self.critic,
+            "critic",
             &sc.mb.obs,
             &sc.targets,
             n,
-            self.config.lr_critic,
+            lr,
             &mut sc.batch_ws,
-        );
-        if !loss.is_finite() {
-            return Err(AgentError::NonFinite {
-                network: "critic".into(),
-            });
-        }
+        )?;
         if let Some(h) = &mut self.intrinsic {
             // Intrinsic critic, same minibatch, non-episodic (Burda et al. 2018): always
             // y_b = r_int_b + gamma_I V_I(s'_b); reaching the goal does not end that return.
@@ -456,20 +454,39 @@ impl Cacla {
             for (r, v) in sc.mb.intrinsic.iter().zip(vi_next) {
                 sc.targets.push(r + h.gamma * v);
             }
-            let loss = h.critic.train_batch_towards(
+            let name = "intrinsic critic";
+            fit_batch(
+                &mut h.critic,
+                name,
                 &sc.mb.obs,
                 &sc.targets,
                 n,
-                self.config.lr_critic,
+                lr,
                 &mut sc.batch_ws,
-            );
-            if !loss.is_finite() {
-                return Err(AgentError::NonFinite {
-                    network: "intrinsic critic".into(),
-                });
-            }
+            )?;
         }
         Ok(())
+    }
+}
+
+/// One SGD step of `net` towards `targets` on a minibatch of `n` inputs `x`; a non-finite loss
+/// is an error naming `network`.
+fn fit_batch(
+    net: &mut Mlp,
+    network: &str,
+    x: &[f32],
+    targets: &[f32],
+    n: usize,
+    lr: f32,
+    ws: &mut BatchWorkspace,
+) -> Result<(), AgentError> {
+    let loss = net.train_batch_towards(x, targets, n, lr, ws);
+    if loss.is_finite() {
+        Ok(())
+    } else {
+        Err(AgentError::NonFinite {
+            network: network.into(),
+        })
     }
 }
 

@@ -1,5 +1,6 @@
-//! Metrics for slow features: [`delta`] (paper Eq. 1, on unit-variance signals) and a
-//! least-squares [`linear_readout_r2`] (how well features linearly encode a target).
+//! Metrics for slow features: [`delta`] (paper Eq. 1, on unit-variance signals), a
+//! least-squares [`linear_readout_r2`] (how well features linearly encode a target) and its
+//! usual targets, [`joint_sin_cos`].
 
 use nalgebra::{DMatrix, DVector};
 
@@ -45,6 +46,19 @@ pub fn delta_f32(signal: &[f32], dim: usize, sequence_lengths: &[usize]) -> Vec<
     let n = signal.len() / dim.max(1);
     let m = DMatrix::<f64>::from_fn(n, dim, |i, j| signal[i * dim + j] as f64);
     delta(&m, sequence_lengths)
+}
+
+/// The readout targets of `train-sfa`: one row per joint vector, columns sin q0, cos q0,
+/// sin q1, cos q1, sin q2, cos q2.
+pub fn joint_sin_cos(joints: &[[f32; 3]]) -> DMatrix<f64> {
+    DMatrix::from_fn(joints.len(), 6, |i, j| {
+        let q = f64::from(joints[i][j / 2]);
+        if j % 2 == 0 {
+            q.sin()
+        } else {
+            q.cos()
+        }
+    })
 }
 
 /// Fits `y ~ x b + c` by least squares on the training rows and returns, per target column,
