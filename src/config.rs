@@ -31,6 +31,14 @@ pub enum ConfigError {
         /// The parser's message (names the key and line).
         message: String,
     },
+    /// A `--set KEY=VALUE` override is malformed or names no table.
+    #[error("--set {spec}: {message}")]
+    Override {
+        /// The override as given.
+        spec: String,
+        /// What is wrong and what was expected.
+        message: String,
+    },
     /// A value is outside its accepted range.
     #[error("config {path}: [{section}] {message}")]
     Invalid {
@@ -41,6 +49,45 @@ pub enum ConfigError {
         /// Names the key, its value and the accepted range.
         message: String,
     },
+}
+
+/// Sets one `KEY=VALUE` override in a parsed config table (see [`Config::from_toml_with`]).
+fn apply_override(table: &mut toml::Table, spec: &str) -> Result<(), ConfigError> {
+    let err = |message: String| ConfigError::Override {
+        spec: spec.to_string(),
+        message,
+    };
+    let (key, value) = spec
+        .split_once('=')
+        .ok_or_else(|| err("expected KEY=VALUE, e.g. agent.cacla.sigma=0.5".into()))?;
+    let path: Vec<&str> = key.trim().split('.').collect();
+    if path.iter().any(|p| p.is_empty()) {
+        return Err(err(format!(
+            "key {key:?}: expected a dotted path of config keys, e.g. agent.cacla.sigma"
+        )));
+    }
+    let value = value.trim();
+    // A TOML value (0.5, true, "text", [1, 2]); anything else is taken as a bare string, so
+    // `task.start=zero` works without quotes.
+    let parsed = toml::from_str::<toml::Table>(&format!("v = {value}"))
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| toml::Value::String(value.to_string()));
+    let (last, parents) = path.split_last().expect("split gives one part at least");
+    let mut node = table;
+    for (i, part) in parents.iter().enumerate() {
+        let entry = node
+            .entry(part.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        node = entry.as_table_mut().ok_or_else(|| {
+            err(format!(
+                "{} is a value, not a section",
+                path[..=i].join(".")
+            ))
+        })?;
+    }
+    node.insert(last.to_string(), parsed);
+    Ok(())
 }
 
 /// The random walk that produces the SFA training frames (paper Sec. 4).
@@ -316,6 +363,29 @@ impl Config {
         Ok(cfg)
     }
 
+    /// Parses TOML text, applies `overrides` (each `KEY=VALUE`, KEY a dotted path such as
+    /// `agent.cacla.sigma`, VALUE a TOML value, or else taken as a string), then validates.
+    /// Errors name `origin` and the overrides; an unknown key is an error as in a file.
+    pub fn from_toml_with(
+        text: &str,
+        origin: &str,
+        overrides: &[String],
+    ) -> Result<Config, ConfigError> {
+        if overrides.is_empty() {
+            return Self::from_toml(text, origin);
+        }
+        let mut table: toml::Table = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: origin.to_string(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        for spec in overrides {
+            apply_override(&mut table, spec)?;
+        }
+        let merged = toml::to_string(&table).expect("a TOML table always serialises");
+        let origin = format!("{origin} with --set {}", overrides.join(" --set "));
+        Self::from_toml(&merged, &origin)
+    }
+
     /// Checks every section; `origin` names the file in the error.
     pub fn validate(&self, origin: &str) -> Result<(), ConfigError> {
         let wrap = |section: &'static str, r: Result<(), String>| {
@@ -399,5 +469,56 @@ mod tests {
             "{e}"
         );
         assert!(e.contains("expected"), "{e}");
+    }
+
+    #[test]
+    fn overrides_set_values_on_top_of_the_file_and_name_themselves_in_errors() {
+        let text = "[agent.cacla]\nsigma = 1.0\n";
+        let sets = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        let c = Config::from_toml_with(
+            text,
+            "my.toml",
+            &sets(&[
+                "agent.cacla.sigma=0.5",
+                "agent.icac.w_lp=0",
+                "task.start=zero",
+            ]),
+        )
+        .unwrap();
+        assert_eq!(c.agent.cacla.sigma, 0.5);
+        assert_eq!(c.agent.icac.w_lp, 0.0);
+        // untouched values keep the file's or the default's
+        assert_eq!(
+            c.agent.cacla.lr_actor,
+            crate::agent::CaclaConfig::default().lr_actor
+        );
+        let unknown = Config::from_toml_with(text, "my.toml", &sets(&["agent.cacla.sigmaa=1"]))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            unknown.contains("my.toml") && unknown.contains("--set agent.cacla.sigmaa=1"),
+            "{unknown}"
+        );
+        assert!(unknown.contains("sigmaa"), "{unknown}");
+        let range = Config::from_toml_with(text, "my.toml", &sets(&["agent.cacla.sigma=-1"]))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            range.contains("sigma") && range.contains("expected"),
+            "{range}"
+        );
+        for bad in [
+            "agent.cacla.sigma",
+            "agent..sigma=1",
+            "agent.cacla.sigma.x=1",
+        ] {
+            let e = Config::from_toml_with(text, "my.toml", &sets(&[bad]))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains(bad) && e.contains("expected") || e.contains("not a section"),
+                "{e}"
+            );
+        }
     }
 }

@@ -354,13 +354,25 @@ pub fn train_agent_args(
 
 /// One shell command per step, in order: collect, collect held-out, train-sfa, one `train-agent`
 /// per run, eval. `exe` is the binary; `config` the config file (`None`: the built-in default).
-/// Each line passes `--seed` explicitly, so the lines are exactly what `reproduce` runs.
-pub fn plan(cfg: &Config, config: Option<&Path>, out: &Path, exe: &str) -> Vec<String> {
+/// `overrides` are the `--set KEY=VALUE` arguments, repeated on every line that reads the
+/// config. Each line passes `--seed` explicitly, so the lines are exactly what `reproduce` runs.
+pub fn plan(
+    cfg: &Config,
+    config: Option<&Path>,
+    overrides: &[String],
+    out: &Path,
+    exe: &str,
+) -> Vec<String> {
     let layout = Layout::new(out);
     let exe = exe.to_string();
-    let conf: Vec<String> = config
+    let sets: Vec<String> = overrides
+        .iter()
+        .flat_map(|o| ["--set".to_string(), o.clone()])
+        .collect();
+    let mut conf: Vec<String> = config
         .map(|c| vec!["--config".to_string(), path_str(c)])
         .unwrap_or_default();
+    conf.extend(sets.iter().cloned());
     let with = |words: Vec<String>| {
         let mut w = vec![exe.clone()];
         w.extend(words);
@@ -397,7 +409,9 @@ pub fn plan(cfg: &Config, config: Option<&Path>, out: &Path, exe: &str) -> Vec<S
     ]);
     lines.push(with(w));
     for run in agent_runs(cfg) {
-        lines.push(with(train_agent_args(config, &layout, &run, false)));
+        let mut w = train_agent_args(config, &layout, &run, false);
+        w.extend(sets.iter().cloned());
+        lines.push(with(w));
     }
     lines.push(with(vec![
         "eval".into(),
@@ -840,10 +854,21 @@ mod tests {
     #[test]
     fn plan_has_one_line_per_step() {
         let cfg = Config::default();
-        let lines = plan(&cfg, None, Path::new("runs x"), "sfa-icac");
+        let lines = plan(&cfg, None, &[], Path::new("runs x"), "sfa-icac");
         assert_eq!(lines.len(), 3 + 60 + 1);
         assert!(lines[3].contains("'runs x/sfa.model'"), "{}", lines[3]);
         assert!(lines[1].contains(&format!("--seed {}", heldout_seed(0))));
+        // --set overrides travel with every line that reads the config (all but eval)
+        let sets = ["agent.cacla.sigma=0.5".to_string()];
+        let lines = plan(&cfg, None, &sets, Path::new("runs"), "sfa-icac");
+        let (last, steps) = lines.split_last().unwrap();
+        for l in steps {
+            assert!(l.contains("--set agent.cacla.sigma=0.5"), "{l}");
+        }
+        assert!(
+            last.starts_with("sfa-icac eval") && !last.contains("--set"),
+            "{last}"
+        );
     }
 
     #[test]

@@ -210,3 +210,46 @@ fn joints_observation_runs_without_a_model_and_eval_leaves_it_out() {
         "{text}"
     );
 }
+
+#[test]
+fn set_overrides_a_config_value_and_the_log_records_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |set: &str, log: &Path| {
+        bin()
+            .args(["train-agent", "--config", &smoke(), "--agent", "cacla"])
+            .args([
+                "--reward",
+                "sparse",
+                "--observation",
+                "joints",
+                "--episodes",
+                "1",
+            ])
+            .args(["--set", set, "--out"])
+            .arg(log)
+            .output()
+            .unwrap()
+    };
+    let log = dir.path().join("cacla_sparse_s0.mcap");
+    let o = run("agent.cacla.sigma=0.25", &log);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let meta = sfa_icac::log::LogFile::open(&log)
+        .unwrap()
+        .metadata()
+        .unwrap();
+    let cfg = sfa_icac::config::Config::from_toml(&meta["config"], "log").unwrap();
+    assert_eq!(cfg.agent.cacla.sigma, 0.25);
+    // the smoke file's own values stay
+    assert_eq!(cfg.agent.greedy_episodes, 2);
+
+    let bad_dir = dir.path().join("bad");
+    std::fs::create_dir(&bad_dir).unwrap();
+    let o = run("agent.cacla.sigmaa=0.25", &bad_dir.join("x.mcap"));
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert!(
+        e.contains("--set agent.cacla.sigmaa=0.25") && e.contains("unknown field"),
+        "{e}"
+    );
+    assert_no_outputs(&bad_dir);
+}

@@ -33,6 +33,11 @@ pub struct ConfigArgs {
     /// Master seed; overrides the config's `seed`. Every random stream derives from it.
     #[arg(long)]
     seed: Option<u64>,
+    /// Override one config value, KEY=VALUE with KEY a dotted path (repeatable), e.g.
+    /// `--set agent.cacla.sigma=0.5 --set agent.icac.w_lp=0`. Applied after --config; outputs
+    /// record the effective config.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    overrides: Vec<String>,
 }
 
 impl ConfigArgs {
@@ -43,8 +48,21 @@ impl ConfigArgs {
     /// Like `load`, but without `--config` reads `builtin` (TOML text, its name in errors)
     /// instead of the built-in paper values.
     fn load_or(&self, builtin: Option<(&str, &str)>) -> anyhow::Result<Config> {
+        let sets = &self.overrides;
         let mut cfg = match (&self.config, builtin) {
-            (None, Some((text, name))) => Config::from_toml(text, name)?,
+            (None, Some((text, name))) => Config::from_toml_with(text, name, sets)?,
+            (None, None) if !sets.is_empty() => {
+                Config::from_toml_with(&Config::default().to_toml(), "(built-in default)", sets)?
+            }
+            (Some(path), _) if !sets.is_empty() => {
+                let text = std::fs::read_to_string(path).map_err(|source| {
+                    crate::config::ConfigError::Read {
+                        path: path.clone(),
+                        source,
+                    }
+                })?;
+                Config::from_toml_with(&text, &path.display().to_string(), sets)?
+            }
             (path, _) => Config::load(path.as_deref())?,
         };
         if let Some(seed) = self.seed {

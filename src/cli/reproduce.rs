@@ -26,6 +26,11 @@ pub struct ExperimentConfigArgs {
     /// Master seed; overrides the config's `seed`. Every random stream derives from it.
     #[arg(long)]
     seed: Option<u64>,
+    /// Override one config value, KEY=VALUE with KEY a dotted path (repeatable), e.g.
+    /// `--set agent.cacla.sigma=0.5`. Applied after --config; the folder's config.toml holds
+    /// the effective config.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    overrides: Vec<String>,
 }
 
 impl ExperimentConfigArgs {
@@ -33,6 +38,7 @@ impl ExperimentConfigArgs {
         ConfigArgs {
             config: self.config.clone(),
             seed: self.seed,
+            overrides: self.overrides.clone(),
         }
     }
 
@@ -126,6 +132,7 @@ pub fn run_plan(args: PlanArgs) -> anyhow::Result<ExitCode> {
                 .as_deref()
                 .unwrap_or(std::path::Path::new(QUICK_PATH)),
         ),
+        &args.config.overrides,
         &args.out,
         &exe.display().to_string(),
     ) {
