@@ -9,6 +9,7 @@
 //! Used by README "When the intrinsic reward helps: exploration noise".
 //!
 //!     cargo run --release --example exploration -- runs/icac_sparse_s0.mcap ...
+use sfa_icac::eval::stats::pearson;
 use sfa_icac::log::{LogFile, StepRecord, TOPIC_STEP};
 
 /// Cell width: 10 degrees, the largest action.
@@ -23,21 +24,6 @@ fn cell(q: &[f32; 3]) -> usize {
         let c = ((x + std::f32::consts::FRAC_PI_2) / CELL_DEG.to_radians()).floor() as isize;
         acc * CELLS + c.clamp(0, CELLS as isize - 1) as usize
     })
-}
-
-fn pearson(a: &[f64], b: &[f64]) -> f64 {
-    let n = a.len().min(b.len()) as f64;
-    if n < 2.0 {
-        return f64::NAN;
-    }
-    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
-    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
-    for (x, y) in a.iter().zip(b) {
-        sab += (x - ma) * (y - mb);
-        saa += (x - ma) * (x - ma);
-        sbb += (y - mb) * (y - mb);
-    }
-    sab / (saa * sbb).sqrt()
 }
 
 fn main() -> anyhow::Result<()> {
@@ -85,14 +71,8 @@ fn main() -> anyhow::Result<()> {
         }
         let split = EARLY_STEPS.min(steps.len());
         let show = |v: Option<usize>| v.map_or("-".to_string(), |v| v.to_string());
-        // NaN when the intrinsic reward is constant (CACLA, the random agent)
-        let corr = |r: f64| {
-            if r.is_finite() {
-                format!("{r:.3}")
-            } else {
-                "-".to_string()
-            }
-        };
+        // undefined when the intrinsic reward is constant (CACLA, the random agent)
+        let corr = |r: Option<f64>| r.map_or("-".to_string(), |r| format!("{r:.3}"));
         println!(
             "{path}  {}  {}  {}  {}  {} / {}",
             show(at[0]),

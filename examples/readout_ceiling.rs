@@ -75,6 +75,24 @@ fn design(states: &[[f32; 3]], image_determined: bool, degree: usize) -> DMatrix
     DMatrix::from_fn(rows.len(), rows[0].len(), |i, j| rows[i][j])
 }
 
+/// Held-out R^2 of the linear readout of each joint's sin and cos from `x_train`/`x_held`
+/// (rows = frames), as the row `train-sfa` reports.
+fn readout(
+    x_train: &DMatrix<f64>,
+    train: &[[f32; 3]],
+    x_held: &DMatrix<f64>,
+    held: &[[f32; 3]],
+) -> anyhow::Result<String> {
+    let r2 = metrics::linear_readout_r2(
+        x_train,
+        &metrics::joint_sin_cos(train),
+        x_held,
+        &metrics::joint_sin_cos(held),
+    )?;
+    let s: Vec<String> = r2.iter().map(|v| format!("{v:5.2}")).collect();
+    Ok(s.join("  "))
+}
+
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     anyhow::ensure!(
@@ -99,14 +117,8 @@ fn main() -> anyhow::Result<()> {
     println!("R^2 on held-out frames: sin q0, cos q0, sin q1, cos q1, sin q2, cos q2");
     for (name, image) in [("joint sin/cos (check)", false), ("image-determined", true)] {
         let (xt, xh) = (design(&train, image, degree), design(&held, image, degree));
-        let r2 = metrics::linear_readout_r2(
-            &xt,
-            &metrics::joint_sin_cos(&train),
-            &xh,
-            &metrics::joint_sin_cos(&held),
-        )?;
-        let s: Vec<String> = r2.iter().map(|v| format!("{v:5.2}")).collect();
-        println!("{name:>22} ({:3} terms): {}", xt.ncols(), s.join("  "));
+        let r2 = readout(&xt, &train, &xh, &held)?;
+        println!("{name:>22} ({:3} terms): {r2}", xt.ncols());
     }
     // Ideal SFA over the image-determined functions of the whole training walk.
     let x = design(&full, true, degree).transpose(); // terms x time
@@ -127,14 +139,8 @@ fn main() -> anyhow::Result<()> {
         y.transpose()
     };
     let (yt, yh) = (apply(&x), apply(&design(&held, true, degree).transpose()));
-    let r2 = metrics::linear_readout_r2(
-        &yt,
-        &metrics::joint_sin_cos(&full),
-        &yh,
-        &metrics::joint_sin_cos(&held),
-    )?;
-    let s: Vec<String> = r2.iter().map(|v| format!("{v:5.2}")).collect();
-    println!("{:>22} ( 16 slowest): {}", "ideal SFA", s.join("  "));
+    let r2 = readout(&yt, &full, &yh, &held)?;
+    println!("{:>22} ( 16 slowest): {r2}", "ideal SFA");
     let d: Vec<String> = info.delta.iter().map(|v| format!("{v:.5}")).collect();
     println!("ideal SFA Delta (train): {}", d.join(" "));
     Ok(())

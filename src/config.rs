@@ -341,7 +341,16 @@ impl Config {
     /// Reads `path`, or returns the built-in default (the paper's values) when `None`.
     /// The result is validated.
     pub fn load(path: Option<&Path>) -> Result<Config, ConfigError> {
+        Self::load_with(path, &[])
+    }
+
+    /// Like [`Config::load`], then applies `--set` overrides (see [`Config::from_toml_with`]).
+    pub fn load_with(path: Option<&Path>, overrides: &[String]) -> Result<Config, ConfigError> {
         let Some(path) = path else {
+            if !overrides.is_empty() {
+                let text = Config::default().to_toml();
+                return Self::from_toml_with(&text, "(built-in default)", overrides);
+            }
             let cfg = Config::default();
             cfg.validate("(built-in default)")?;
             return Ok(cfg);
@@ -350,7 +359,7 @@ impl Config {
             path: path.to_path_buf(),
             source,
         })?;
-        Self::from_toml(&text, &path.display().to_string())
+        Self::from_toml_with(&text, &path.display().to_string(), overrides)
     }
 
     /// Parses and validates TOML text; `origin` names it in errors.

@@ -209,3 +209,17 @@ fn bootstrap_ci_contains_mean_shrinks_and_is_reproducible() {
     assert!(one.degenerate && one.low == 2.5 && one.high == 2.5);
     assert!(bootstrap_mean_ci(&[], 10_000, 0.95, 7).is_none());
 }
+
+#[test]
+fn pearson_is_one_for_a_line_minus_one_reversed_and_undefined_when_constant() {
+    let a = [1.0, 2.0, 4.0, 7.0];
+    let line: Vec<f64> = a.iter().map(|x| 3.0 * x - 2.0).collect();
+    let down: Vec<f64> = a.iter().map(|x| -0.5 * x + 1.0).collect();
+    assert_abs_diff_eq!(pearson(&a, &line).unwrap(), 1.0, epsilon = 1e-12);
+    assert_abs_diff_eq!(pearson(&a, &down).unwrap(), -1.0, epsilon = 1e-12);
+    // textbook: x = 1..5, y = 2 4 5 4 5 -> r = 6 / sqrt(10 * 6) = 0.7745967
+    let r = pearson(&[1.0, 2.0, 3.0, 4.0, 5.0], &[2.0, 4.0, 5.0, 4.0, 5.0]).unwrap();
+    assert_abs_diff_eq!(r, 6.0 / 60f64.sqrt(), epsilon = 1e-12);
+    assert_eq!(pearson(&a, &[5.0; 4]), None);
+    assert_eq!(pearson(&[1.0], &[2.0]), None);
+}

@@ -16,15 +16,7 @@ fn params() -> SolveParams {
 }
 
 fn corr(a: &[f64], b: &[f64]) -> f64 {
-    let n = a.len() as f64;
-    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
-    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
-    for (x, y) in a.iter().zip(b) {
-        sab += (x - ma) * (y - mb);
-        saa += (x - ma) * (x - ma);
-        sbb += (y - mb) * (y - mb);
-    }
-    sab / (saa * sbb).sqrt()
+    sfa_icac::eval::stats::pearson(a, b).expect("non-constant signals")
 }
 
 /// Quadratic expansion of the classic 2-D signal, one sample per column.

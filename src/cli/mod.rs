@@ -51,19 +51,7 @@ impl ConfigArgs {
         let sets = &self.overrides;
         let mut cfg = match (&self.config, builtin) {
             (None, Some((text, name))) => Config::from_toml_with(text, name, sets)?,
-            (None, None) if !sets.is_empty() => {
-                Config::from_toml_with(&Config::default().to_toml(), "(built-in default)", sets)?
-            }
-            (Some(path), _) if !sets.is_empty() => {
-                let text = std::fs::read_to_string(path).map_err(|source| {
-                    crate::config::ConfigError::Read {
-                        path: path.clone(),
-                        source,
-                    }
-                })?;
-                Config::from_toml_with(&text, &path.display().to_string(), sets)?
-            }
-            (path, _) => Config::load(path.as_deref())?,
+            (path, _) => Config::load_with(path.as_deref(), sets)?,
         };
         if let Some(seed) = self.seed {
             cfg.seed = seed;

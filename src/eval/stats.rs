@@ -1,5 +1,5 @@
 //! eval::stats: the arithmetic behind Table 1 and the curves: means, sample standard deviation,
-//! the trailing moving average, the percentile bootstrap confidence interval over seeds, Welch's
+//! Pearson's correlation, the trailing moving average, the percentile bootstrap confidence interval over seeds, Welch's
 //! t-test and the Student-t CDF (via the regularized incomplete beta function, implemented here).
 
 use rand::{Rng, SeedableRng};
@@ -30,6 +30,25 @@ pub fn standard_error(xs: &[f64]) -> Option<f64> {
         1 => Some(0.0),
         n => Some((sample_variance(xs)? / n as f64).sqrt()),
     }
+}
+
+/// Pearson's correlation `sum (a-ma)(b-mb) / sqrt(sum (a-ma)^2 sum (b-mb)^2)` over the common
+/// length; `None` for fewer than 2 pairs or when either side is constant (undefined).
+pub fn pearson(a: &[f64], b: &[f64]) -> Option<f64> {
+    let n = a.len().min(b.len());
+    if n < 2 {
+        return None;
+    }
+    let (a, b) = (&a[..n], &b[..n]);
+    let (ma, mb) = (mean(a)?, mean(b)?);
+    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
+    for (x, y) in a.iter().zip(b) {
+        sab += (x - ma) * (y - mb);
+        saa += (x - ma) * (x - ma);
+        sbb += (y - mb) * (y - mb);
+    }
+    let r = sab / (saa * sbb).sqrt();
+    r.is_finite().then_some(r)
 }
 
 /// Trailing moving average over `window` values: `y_i = mean(x_{max(0, i-window+1)} ..= x_i)`.
