@@ -7,6 +7,10 @@
 #
 #   bash scripts/noise_sweep.sh [OUT]          # default OUT = runs/noise_sweep
 #   SEEDS=6 SIGMAS="0.3 0.5 1.0 1.7189" EPISODES=1000 JOBS=2 bash scripts/noise_sweep.sh
+#   SETS="agent.standardize_goal=false" bash scripts/noise_sweep.sh runs/noise_sweep_metres
+#
+# SETS: extra config overrides (KEY=VALUE, space-separated) applied to every run, on top of
+# the sweep's own; use a separate OUT for each SETS, since finished runs are kept by name.
 #
 # Measured here (2 cores, the defaults): about 40 minutes. Finished runs are kept: rerunning
 # the same command only runs what is missing, then prints the table again.
@@ -18,6 +22,7 @@ SEEDS=${SEEDS:-6}
 SIGMAS=${SIGMAS:-"0.3 0.5 1.0 1.7189"}
 EPISODES=${EPISODES:-1000}
 JOBS=${JOBS:-$(nproc)}
+SETS=${SETS:-}
 B=target/release/sfa-icac
 
 cargo build --release --quiet
@@ -27,10 +32,11 @@ mkdir -p "$OUT"
 # unit variance), so e_max is 0.5 instead of the 2.0 chosen for the 16 slow features: it gives
 # 25-140 nodes here, as 2.0 gives 100-230 on the features.
 run_one() { # sigma seed learner
-  local sigma=$1 seed=$2 name=$3 agent=icac extra=()
+  local sigma=$1 seed=$2 name=$3 agent=icac extra=() kv
+  for kv in $SETS; do extra+=(--set "$kv"); done
   case $name in
     cacla) agent=cacla ;;
-    icac_novelty) extra=(--set agent.icac.w_lp=0 --set agent.icac.w_per=1) ;;
+    icac_novelty) extra+=(--set agent.icac.w_lp=0 --set agent.icac.w_per=1) ;;
   esac
   local log="$OUT/sigma_$sigma/${name}_s$seed"
   "$B" train-agent --agent "$agent" --reward sparse --observation joints \
@@ -39,7 +45,7 @@ run_one() { # sigma seed learner
   echo "  sigma $sigma $name seed $seed: $(tail -n 1 "$log.log" | sed 's/.*last 200 episodes: //; s/ -> .*//')"
 }
 export -f run_one
-export OUT EPISODES B
+export OUT EPISODES B SETS
 
 jobs=()
 for sigma in $SIGMAS; do

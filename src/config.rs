@@ -199,6 +199,16 @@ pub struct AgentRunConfig {
     /// stay valid.
     #[serde(skip_serializing_if = "is_default_greedy_episodes")]
     pub greedy_episodes: usize,
+    /// Give actor and critic the goal's coordinates standardised, each axis minus its mean and
+    /// divided by its standard deviation over the task's goal distribution, instead of in
+    /// metres. The paper says only "the goal's Cartesian coordinates" (Sec. 4). Ours: on
+    /// (true). In metres the goal is about a quarter of the scale of the unit-variance slow
+    /// features (std 0.27, 0.27, 0.22 m) and offset (mean height 0.71 m), so the 20 tanh units
+    /// learn its weights slowly. Measured (README "Results", 10 seeds, sparse): standardised,
+    /// CACLA's last 200 episodes took 32.8 steps instead of 47.1 and ICAC's 34.6 instead of
+    /// 48.6; dense was unchanged (35.9 and 34.3 against 35.6 and 33.3). `false` is the
+    /// literal reading (and the behaviour before this option).
+    pub standardize_goal: bool,
     /// Actor, critic and replay (paper Sec. 3-4).
     pub cacla: crate::agent::CaclaConfig,
     /// The ITM of ICAC's multi-predictor (paper Sec. 3).
@@ -215,6 +225,7 @@ impl Default for AgentRunConfig {
             log_steps: true,
             checkpoint_every: 100,
             greedy_episodes: DEFAULT_GREEDY_EPISODES,
+            standardize_goal: true,
             cacla: Default::default(),
             itm: Default::default(),
             icac: Default::default(),

@@ -3,8 +3,9 @@
 //! reads), `/step` records, and the frames of every k-th episode as `foxglove.RawImage`.
 //!
 //! Per step: the arm's joints are rendered (the goal never is), the frame goes through the SFA
-//! network to 16 slow features, and the observation is [features, goal xyz] (paper Sec. 4). The
-//! random baseline needs no observation: rendering and SFA are skipped for it.
+//! network to 16 slow features, and the observation is [features, goal xyz] (paper Sec. 4), the
+//! goal standardised per axis unless `agent.standardize_goal = false` (ours, see
+//! [`crate::config::AgentRunConfig::standardize_goal`]). The random baseline needs no observation: rendering and SFA are skipped for it.
 //!
 //! Checkpoints are taken between episodes (agent, random streams, episode count); `--resume`
 //! copies the finished episodes of the interrupted log into a new one and continues, ending where
@@ -187,6 +188,48 @@ fn observe(
     Ok(())
 }
 
+/// How the goal enters the observation: metres, or standardised per axis
+/// ([`crate::config::AgentRunConfig::standardize_goal`]).
+struct GoalInput {
+    mean: [f32; 3],
+    std: [f32; 3],
+}
+
+impl GoalInput {
+    /// Per-axis mean and standard deviation of 20,000 goals drawn from the task's goal
+    /// distribution with a fixed stream (the same for every seed); identity when `!on`.
+    fn new(cfg: &Config) -> Self {
+        if !cfg.agent.standardize_goal {
+            return GoalInput {
+                mean: [0.0; 3],
+                std: [1.0; 3],
+            };
+        }
+        let mut rng = crate::seed::rng(0, "goal-statistics");
+        let n = 20_000;
+        let (mut s1, mut s2) = ([0f64; 3], [0f64; 3]);
+        for _ in 0..n {
+            let g = crate::task::sample_goal(&cfg.arm, &mut rng);
+            for k in 0..3 {
+                s1[k] += f64::from(g[k]);
+                s2[k] += f64::from(g[k]) * f64::from(g[k]);
+            }
+        }
+        let mut mean = [0f32; 3];
+        let mut std = [1f32; 3];
+        for k in 0..3 {
+            let m = s1[k] / n as f64;
+            mean[k] = m as f32;
+            std[k] = ((s2[k] / n as f64 - m * m).max(1e-12)).sqrt() as f32;
+        }
+        GoalInput { mean, std }
+    }
+
+    fn apply(&self, g: [f32; 3]) -> [f32; 3] {
+        std::array::from_fn(|k| (g[k] - self.mean[k]) / self.std[k])
+    }
+}
+
 fn mean_tail(v: &[f64], n: usize) -> f64 {
     let t = &v[v.len().saturating_sub(n)..];
     if t.is_empty() {
@@ -350,6 +393,7 @@ pub fn train_agent(
         );
     }
 
+    let goal_input = GoalInput::new(cfg);
     let t0 = Instant::now();
     let mut obs = vec![0.0f32; obs_dim];
     let mut next_obs = vec![0.0f32; obs_dim];
@@ -366,7 +410,7 @@ pub fn train_agent(
             complete = false;
             break;
         }
-        let goal = env.reset()?;
+        let goal = goal_input.apply(env.reset()?);
         let log_frames = episode % cfg.agent.log_frames_every as u64 == 0;
         observe(observer.as_mut(), cfg, oracle, env.joints(), goal, &mut obs)?;
         let (mut ret, mut intrinsic_sum, mut itm_nodes) = (0.0f64, 0.0f64, 0u64);
@@ -484,7 +528,7 @@ pub fn train_agent(
             if interrupt.load(Ordering::SeqCst) {
                 break;
             }
-            let goal = env.reset()?;
+            let goal = goal_input.apply(env.reset()?);
             observe(observer.as_mut(), cfg, oracle, env.joints(), goal, &mut obs)?;
             let mut ret = 0.0f64;
             let s = loop {
@@ -613,4 +657,44 @@ fn save(
     };
     save_checkpoint(path, &ck).with_context(|| format!("writing checkpoint {}", path.display()))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn goal_input_is_standardised_by_default_and_metres_when_asked() {
+        let mut cfg = Config::default();
+        cfg.agent.standardize_goal = false;
+        let g = [0.1, -0.2, 0.7];
+        assert_eq!(GoalInput::new(&cfg).apply(g), g);
+
+        let cfg = Config::default();
+        let gi = GoalInput::new(&cfg);
+        // Goals from another stream than the statistics': per axis mean ~0, std ~1.
+        let mut rng = crate::seed::rng(7, "test-goals");
+        let n = 5000;
+        let (mut s1, mut s2) = ([0f64; 3], [0f64; 3]);
+        for _ in 0..n {
+            let z = gi.apply(crate::task::sample_goal(&cfg.arm, &mut rng));
+            for k in 0..3 {
+                s1[k] += f64::from(z[k]);
+                s2[k] += f64::from(z[k]) * f64::from(z[k]);
+            }
+        }
+        for k in 0..3 {
+            let m = s1[k] / n as f64;
+            let sd = (s2[k] / n as f64 - m * m).sqrt();
+            assert!(m.abs() < 0.05, "axis {k}: mean {m}");
+            assert!((sd - 1.0).abs() < 0.05, "axis {k}: std {sd}");
+        }
+        // Metres are not unit-scale (that is why the option exists): the z axis is offset.
+        assert!(
+            gi.mean[2] > 0.3 && gi.std.iter().all(|&s| s < 0.5),
+            "{:?} {:?}",
+            gi.mean,
+            gi.std
+        );
+    }
 }
