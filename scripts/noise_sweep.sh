@@ -39,6 +39,7 @@ run_one() { # sigma seed learner
     icac_novelty) extra+=(--set agent.icac.w_lp=0 --set agent.icac.w_per=1) ;;
   esac
   local log="$OUT/sigma_$sigma/${name}_s$seed"
+  [[ -f "$log.mcap.ckpt" ]] && extra+=(--resume)
   "$B" train-agent --agent "$agent" --reward sparse --observation joints \
     --episodes "$EPISODES" --set agent.itm.e_max=0.5 --set "agent.cacla.sigma=$sigma" \
     "${extra[@]}" --seed "$seed" --out "$log.mcap" >"$log.log" 2>&1
@@ -52,8 +53,10 @@ for sigma in $SIGMAS; do
   mkdir -p "$OUT/sigma_$sigma"
   for ((s = 0; s < SEEDS; s++)); do
     for name in cacla icac icac_novelty; do
-      # train-agent writes its MCAP under a temporary name and renames it when complete.
-      [[ -f "$OUT/sigma_$sigma/${name}_s$s.mcap" ]] || jobs+=("$sigma $s $name")
+      # Done = a log without a checkpoint beside it (an interrupted run keeps its checkpoint
+      # and is resumed by run_one).
+      f="$OUT/sigma_$sigma/${name}_s$s.mcap"
+      [[ -f "$f" && ! -f "$f.ckpt" ]] || jobs+=("$sigma $s $name")
     done
   done
 done
