@@ -94,7 +94,7 @@ pub struct SfaConfig {
     pub whitening_threshold: f64,
     /// Absolute whitening floor: eigendirections with variance below this are dropped too
     /// (catches fields that are constant up to rounding, where the relative test cannot help).
-    /// Default 1e-12: a single 1/255 step of one pixel in 50k frames of [0,1] data already has
+    /// Default 1e-12: a single 1/255 step of one pixel in 50k frames of `[0, 1]` data already has
     /// variance ~3e-10, so only numerical zeros are removed.
     pub min_variance: f64,
     /// Number of frames processed per streaming chunk during training. Default 1024: the
