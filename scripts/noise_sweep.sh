@@ -39,7 +39,12 @@ run_one() { # sigma seed learner
     icac_novelty) extra+=(--set agent.icac.w_lp=0 --set agent.icac.w_per=1) ;;
   esac
   local log="$OUT/sigma_$sigma/${name}_s$seed"
-  [[ -f "$log.mcap.ckpt" ]] && extra+=(--resume)
+  # An interrupted run (checkpoint and log) continues; a checkpoint without its log cannot.
+  if [[ -f "$log.mcap.ckpt" && -f "$log.mcap" ]]; then
+    extra+=(--resume)
+  else
+    rm -f "$log.mcap.ckpt"
+  fi
   "$B" train-agent --agent "$agent" --reward sparse --observation joints \
     --episodes "$EPISODES" --set agent.itm.e_max=0.5 --set "agent.cacla.sigma=$sigma" \
     "${extra[@]}" --seed "$seed" --out "$log.mcap" >"$log.log" 2>&1

@@ -5,7 +5,8 @@
 //! Per step: the arm's joints are rendered (the goal never is), the frame goes through the SFA
 //! network to 16 slow features, and the observation is [features, goal xyz] (paper Sec. 4), the
 //! goal standardised per axis unless `agent.standardize_goal = false` (ours, see
-//! [`crate::config::AgentRunConfig::standardize_goal`]). The random baseline needs no observation: rendering and SFA are skipped for it.
+//! [`crate::config::AgentRunConfig::standardize_goal`]). The random baseline needs no
+//! observation: rendering and SFA are skipped for it.
 //!
 //! Checkpoints are taken between episodes (agent, random streams, episode count); `--resume`
 //! copies the finished episodes of the interrupted log into a new one and continues, ending where
@@ -195,9 +196,25 @@ struct GoalInput {
     std: [f32; 3],
 }
 
+/// Per-axis mean and (population) standard deviation of `n` goals of the task's distribution
+/// drawn from `rng`.
+fn goal_moments(cfg: &Config, rng: &mut impl rand::Rng, n: usize) -> ([f64; 3], [f64; 3]) {
+    let (mut s1, mut s2) = ([0f64; 3], [0f64; 3]);
+    for _ in 0..n {
+        let g = crate::task::sample_goal(&cfg.arm, rng);
+        for k in 0..3 {
+            s1[k] += f64::from(g[k]);
+            s2[k] += f64::from(g[k]) * f64::from(g[k]);
+        }
+    }
+    let mean = s1.map(|s| s / n as f64);
+    let std = std::array::from_fn(|k| (s2[k] / n as f64 - mean[k] * mean[k]).max(0.0).sqrt());
+    (mean, std)
+}
+
 impl GoalInput {
-    /// Per-axis mean and standard deviation of 20,000 goals drawn from the task's goal
-    /// distribution with a fixed stream (the same for every seed); identity when `!on`.
+    /// With `agent.standardize_goal`: the moments of 20,000 goals drawn with a fixed stream
+    /// (the same for every seed, so runs differ only by their seed). Otherwise the identity.
     fn new(cfg: &Config) -> Self {
         if !cfg.agent.standardize_goal {
             return GoalInput {
@@ -205,24 +222,11 @@ impl GoalInput {
                 std: [1.0; 3],
             };
         }
-        let mut rng = crate::seed::rng(0, "goal-statistics");
-        let n = 20_000;
-        let (mut s1, mut s2) = ([0f64; 3], [0f64; 3]);
-        for _ in 0..n {
-            let g = crate::task::sample_goal(&cfg.arm, &mut rng);
-            for k in 0..3 {
-                s1[k] += f64::from(g[k]);
-                s2[k] += f64::from(g[k]) * f64::from(g[k]);
-            }
+        let (mean, std) = goal_moments(cfg, &mut crate::seed::rng(0, "goal-statistics"), 20_000);
+        GoalInput {
+            mean: mean.map(|m| m as f32),
+            std: std.map(|s| s.max(1e-6) as f32),
         }
-        let mut mean = [0f32; 3];
-        let mut std = [1f32; 3];
-        for k in 0..3 {
-            let m = s1[k] / n as f64;
-            mean[k] = m as f32;
-            std[k] = ((s2[k] / n as f64 - m * m).max(1e-12)).sqrt() as f32;
-        }
-        GoalInput { mean, std }
     }
 
     fn apply(&self, g: [f32; 3]) -> [f32; 3] {
@@ -674,18 +678,13 @@ mod tests {
         let gi = GoalInput::new(&cfg);
         // Goals from another stream than the statistics': per axis mean ~0, std ~1.
         let mut rng = crate::seed::rng(7, "test-goals");
-        let n = 5000;
-        let (mut s1, mut s2) = ([0f64; 3], [0f64; 3]);
-        for _ in 0..n {
-            let z = gi.apply(crate::task::sample_goal(&cfg.arm, &mut rng));
-            for k in 0..3 {
-                s1[k] += f64::from(z[k]);
-                s2[k] += f64::from(z[k]) * f64::from(z[k]);
-            }
-        }
+        let z: Vec<[f32; 3]> = (0..5000)
+            .map(|_| gi.apply(crate::task::sample_goal(&cfg.arm, &mut rng)))
+            .collect();
         for k in 0..3 {
-            let m = s1[k] / n as f64;
-            let sd = (s2[k] / n as f64 - m * m).sqrt();
+            let v: Vec<f64> = z.iter().map(|g| f64::from(g[k])).collect();
+            let m = v.iter().sum::<f64>() / v.len() as f64;
+            let sd = (v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / v.len() as f64).sqrt();
             assert!(m.abs() < 0.05, "axis {k}: mean {m}");
             assert!((sd - 1.0).abs() < 0.05, "axis {k}: std {sd}");
         }

@@ -14,9 +14,9 @@
 //! # Observation layout
 //! Every learning agent sees an observation vector of `obs_dim` floats. The integrator passes the
 //! 16 SFA features followed by the goal's xyz (19 floats; the goal standardised per axis by
-//! default, see [`crate::config::AgentRunConfig::standardize_goal`]). The actor and critic read the whole
-//! observation (paper Sec. 4: "The input to the actor and critic is the 16-dimensional SFA-output
-//! and the goal's Cartesian coordinates"); ICAC's map and predictors read only the *state*, the
+//! default, see [`crate::config::AgentRunConfig::standardize_goal`]). The actor and critic read
+//! the whole observation (paper Sec. 4: "The input to the actor and critic is the 16-dimensional
+//! SFA-output and the goal's Cartesian coordinates"); ICAC's map and predictors read only the *state*, the
 //! first `state_dim` (16) entries (paper Sec. 3: the ITM partitions the SFA output space).
 //!
 //! # Actions

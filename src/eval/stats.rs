@@ -1,6 +1,7 @@
 //! eval::stats: the arithmetic behind Table 1 and the curves: means, sample standard deviation,
-//! Pearson's correlation, the trailing moving average, the percentile bootstrap confidence interval over seeds, Welch's
-//! t-test and the Student-t CDF (via the regularized incomplete beta function, implemented here).
+//! Pearson's correlation, the trailing moving average, the percentile bootstrap confidence
+//! interval over seeds, Welch's t-test and the Student-t CDF (via the regularized incomplete
+//! beta function, implemented here).
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
