@@ -60,7 +60,19 @@ fn small_config() -> CaclaConfig {
 
 #[test]
 fn cacla_learns_a_one_dimensional_reaching_task() {
-    let mut agent = Cacla::new(1, 1, &small_config(), 7).unwrap();
+    learns_the_line(&small_config());
+}
+
+#[test]
+fn cacla_with_actor_replay_learns_a_one_dimensional_reaching_task() {
+    learns_the_line(&CaclaConfig {
+        actor_replay: true,
+        ..small_config()
+    });
+}
+
+fn learns_the_line(config: &CaclaConfig) {
+    let mut agent = Cacla::new(1, 1, config, 7).unwrap();
     let before = greedy_steps(&mut agent);
     let mut env = Line {
         x: 0.0,
@@ -108,8 +120,13 @@ fn cacla_learns_a_one_dimensional_reaching_task() {
 }
 
 fn transition_case(reward: f32) -> (Cacla, Cacla, f32, f32) {
+    transition_case_with(reward, false)
+}
+
+fn transition_case_with(reward: f32, actor_replay: bool) -> (Cacla, Cacla, f32, f32) {
     let cfg = CaclaConfig {
         batch_size: 4,
+        actor_replay,
         ..CaclaConfig::default()
     };
     let mut agent = Cacla::new(3, 2, &cfg, 11).unwrap();
@@ -158,6 +175,29 @@ fn actor_moves_towards_action_when_td_error_positive() {
     assert!(
         d(&a1) < d(&a0),
         "actor output {a0:?} -> {a1:?}, target {target:?}"
+    );
+}
+
+#[test]
+fn actor_replay_follows_the_same_rule() {
+    // Negative TD error: neither the online rule nor the replayed copy moves the actor.
+    let (before, after, delta, _) = transition_case_with(-50.0, true);
+    assert!(delta < 0.0);
+    assert_eq!(before.actor().params(), after.actor().params());
+    // Positive: the replayed sample adds a second step towards the action, so the actor ends
+    // closer to it than with the online step alone.
+    let (_, mut online, _, _) = transition_case_with(50.0, false);
+    let (_, mut replayed, delta, _) = transition_case_with(50.0, true);
+    assert!(delta > 0.0);
+    let obs = [0.2f32, -0.4, 0.7];
+    let target = [0.9f32, -0.9];
+    let (mut a0, mut a1) = ([0.0f32; 2], [0.0f32; 2]);
+    online.act_greedy(&obs, &mut a0);
+    replayed.act_greedy(&obs, &mut a1);
+    let d = |a: &[f32; 2]| (a[0] - target[0]).powi(2) + (a[1] - target[1]).powi(2);
+    assert!(
+        d(&a1) < d(&a0),
+        "online {a0:?}, with replay {a1:?}, target {target:?}"
     );
 }
 

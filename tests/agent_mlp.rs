@@ -179,3 +179,42 @@ fn sgd_fits_a_smooth_function() {
         "mse before {before}, after {after}"
     );
 }
+
+#[test]
+fn weighted_step_equals_a_plain_step_on_the_weighted_samples() {
+    // Weights 0/1 (actor replay's mask): the step must equal train_batch_towards on the
+    // samples of weight 1 alone, so weight-0 samples leave no trace.
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    let net = Mlp::new(&[5, 7, 3], &mut rng).unwrap();
+    let batch = 10;
+    let x = random_vec(&mut rng, 5 * batch, 1.0);
+    let t = random_vec(&mut rng, 3 * batch, 1.0);
+    let w: Vec<f32> = (0..batch)
+        .map(|b| if b % 3 == 1 { 0.0 } else { 1.0 })
+        .collect();
+    let keep: Vec<usize> = (0..batch).filter(|&b| w[b] > 0.0).collect();
+    let sub = |m: &[f32], rows: usize| -> Vec<f32> {
+        (0..rows)
+            .flat_map(|r| keep.iter().map(move |&b| m[r * batch + b]))
+            .collect()
+    };
+    let (xs, ts) = (sub(&x, 5), sub(&t, 3));
+    let mut a = net.clone();
+    let mut ws = BatchWorkspace::new(&a, batch);
+    let la = a.train_batch_towards_weighted(&x, &t, &w, 0.1, &mut ws);
+    let mut b = net.clone();
+    let lb = b.train_batch_towards(&xs, &ts, keep.len(), 0.1, &mut ws);
+    assert!((la - lb).abs() < 1e-6, "loss {la} vs {lb}");
+    for (pa, pb) in a.params().iter().zip(b.params()) {
+        assert!((pa - pb).abs() < 1e-6, "{pa} vs {pb}");
+    }
+    assert_ne!(a.params(), net.params(), "the step moved nothing");
+    // all weights zero: no step
+    let mut c = net.clone();
+    let zero = vec![0.0; batch];
+    assert_eq!(
+        c.train_batch_towards_weighted(&x, &t, &zero, 0.1, &mut ws),
+        0.0
+    );
+    assert_eq!(c.params(), net.params());
+}

@@ -61,6 +61,13 @@ pub struct CaclaConfig {
     /// Bound of every action component: actions are clamped to `[-action_bound, action_bound]`.
     /// Default 1.0 (the environment maps 1.0 to 10 degrees, paper Sec. 4's clamp).
     pub action_bound: f32,
+    /// Ours, off (the paper updates the actor online only, Sec. 3-4): also train the actor
+    /// from replay. Each step, the critic's minibatch is reused: for every sample with a
+    /// positive TD error under the pre-step critic, `y_b - V(s_b) > 0`, the actor moves
+    /// towards its stored action (one SGD step on the mean of `0.5 |actor(s_b) - a_b|^2` over
+    /// those samples, learning rate `lr_actor`). It applies the CACLA rule to what the agent
+    /// found earlier as well as to the newest transition. Default false.
+    pub actor_replay: bool,
 }
 
 impl Default for CaclaConfig {
@@ -74,6 +81,7 @@ impl Default for CaclaConfig {
             replay_capacity: 1_000_000,
             batch_size: 1000,
             action_bound: 1.0,
+            actor_replay: false,
         }
     }
 }
@@ -157,6 +165,10 @@ struct Scratch {
     batch_ws: BatchWorkspace,
     mb: MiniBatch,
     targets: Vec<f32>,
+    /// Actor-replay buffers: per-sample TD errors / weights, and the actor's workspace.
+    deltas: Vec<f32>,
+    weights: Vec<f32>,
+    actor_ws: BatchWorkspace,
 }
 
 /// The CACLA agent.
@@ -204,6 +216,9 @@ impl Cacla {
             mb: MiniBatch::with_capacity(obs_dim, action_dim, config.batch_size),
             targets: Vec::with_capacity(config.batch_size),
             ws: Workspace::new(),
+            deltas: Vec::new(),
+            weights: Vec::new(),
+            actor_ws: BatchWorkspace::default(),
         };
         Ok(Cacla {
             config: config.clone(),
@@ -446,6 +461,14 @@ impl Cacla {
             lr,
             &mut sc.batch_ws,
         )?;
+        if self.config.actor_replay {
+            // The fit's forward pass left V(s_b) of the pre-step critic in the workspace:
+            // delta_b = y_b - V(s_b) (the same TD error as the online rule, step 1).
+            sc.deltas.clear();
+            let v = sc.batch_ws.output();
+            sc.deltas
+                .extend(sc.targets.iter().zip(v).map(|(y, v)| y - v));
+        }
         if let Some(h) = &mut self.intrinsic {
             // Intrinsic critic, same minibatch, non-episodic (Burda et al. 2018): always
             // y_b = r_int_b + gamma_I V_I(s'_b); reaching the goal does not end that return.
@@ -464,6 +487,31 @@ impl Cacla {
                 lr,
                 &mut sc.batch_ws,
             )?;
+            if self.config.actor_replay {
+                // delta_b = delta_ext_b + beta delta_int_b, as the online rule tests.
+                let vi = sc.batch_ws.output();
+                for ((d, y), v) in sc.deltas.iter_mut().zip(&sc.targets).zip(vi) {
+                    *d += h.weight * (y - v);
+                }
+            }
+        }
+        if self.config.actor_replay {
+            // CACLA rule on the replayed samples: towards a_b where delta_b > 0.
+            sc.weights.clear();
+            sc.weights
+                .extend(sc.deltas.iter().map(|&d| if d > 0.0 { 1.0 } else { 0.0 }));
+            let loss = self.actor.train_batch_towards_weighted(
+                &sc.mb.obs,
+                &sc.mb.actions,
+                &sc.weights,
+                self.config.lr_actor,
+                &mut sc.actor_ws,
+            );
+            if !loss.is_finite() {
+                return Err(AgentError::NonFinite {
+                    network: "actor".into(),
+                });
+            }
         }
         Ok(())
     }

@@ -478,6 +478,50 @@ impl Mlp {
         sgd_slice(&mut self.params, &ws.grad, lr);
         loss * inv
     }
+
+    /// One minibatch SGD step on `sum_b w_b 0.5 |f(x_b) - target_b|^2 / sum_b w_b`: as
+    /// [`Mlp::train_batch_towards`] with a weight `w_b >= 0` per sample (a sample with weight 0
+    /// does not move the net). Returns that weighted mean loss before the step; with all
+    /// weights 0 it does nothing and returns 0.
+    pub fn train_batch_towards_weighted(
+        &mut self,
+        x: &[f32],
+        targets: &[f32],
+        weights: &[f32],
+        lr: f32,
+        ws: &mut BatchWorkspace,
+    ) -> f32 {
+        let batch = weights.len();
+        assert_eq!(
+            targets.len(),
+            self.output_dim() * batch,
+            "MLP batch target size"
+        );
+        let total: f32 = weights.iter().sum();
+        if total <= 0.0 {
+            return 0.0;
+        }
+        self.forward_batch(x, batch, ws);
+        let n = self.n_layers();
+        let inv = 1.0 / total;
+        let mut loss = 0.0;
+        // dL/dY[j, b] = w_b (Y[j, b] - T[j, b]) / sum w (feature-major rows of `batch`).
+        let (acts, deltas) = (&ws.acts[n - 1], &mut ws.deltas[n - 1]);
+        for ((drow, yrow), trow) in deltas
+            .chunks_exact_mut(batch)
+            .zip(acts.chunks_exact(batch))
+            .zip(targets.chunks_exact(batch))
+        {
+            for (((d, y), t), w) in drow.iter_mut().zip(yrow).zip(trow).zip(weights) {
+                let e = y - t;
+                loss += 0.5 * w * e * e;
+                *d = w * e * inv;
+            }
+        }
+        self.backprop_batch(x, ws);
+        sgd_slice(&mut self.params, &ws.grad, lr);
+        loss * inv
+    }
 }
 
 impl Workspace {
