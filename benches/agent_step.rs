@@ -114,6 +114,18 @@ fn bench(c: &mut Criterion) {
         b.iter(|| step(&mut cacla, &mut arm))
     });
 
+    // the same with the CACLA rule also applied to the replayed minibatch (off by default)
+    let replay_cfg = CaclaConfig {
+        actor_replay: true,
+        ..CaclaConfig::default()
+    };
+    let mut cacla_ar = Cacla::new(OBS, ACT, &replay_cfg, 1).unwrap();
+    fill_replay(cacla_ar.replay_mut(), &mut arm, &mut rng, 100_000);
+    c.bench_function(
+        "cacla act+learn, actor_replay (replay 100k, batch 1000)",
+        |b| b.iter(|| step(&mut cacla_ar, &mut arm)),
+    );
+
     let mut icac = Icac::new(
         OBS,
         ACT,

@@ -11,7 +11,12 @@ const STATE: usize = 3;
 const ACT: usize = 3;
 
 fn make(kind: AgentKind) -> AnyAgent {
+    make_with(kind, false)
+}
+
+fn make_with(kind: AgentKind, actor_replay: bool) -> AnyAgent {
     let cacla = CaclaConfig {
+        actor_replay,
         batch_size: 16,
         replay_capacity: 100, // small: the ring wraps before the checkpoint
         ..CaclaConfig::default()
@@ -69,7 +74,13 @@ fn state_json(a: &AnyAgent) -> String {
 #[test]
 fn resume_is_bit_identical_for_every_agent() {
     let dir = tempfile::tempdir().unwrap();
-    for kind in AgentKind::ALL {
+    // every kind with the paper's online actor, and the learners with actor replay too
+    let cases = AgentKind::ALL
+        .into_iter()
+        .map(|k| (k, false))
+        .chain([(AgentKind::Cacla, true), (AgentKind::Icac, true)]);
+    for (kind, actor_replay) in cases {
+        let make = |kind| make_with(kind, actor_replay);
         let mut full = make(kind);
         let mut s_full = [0.0f32; STATE];
         let mut trace_full = Vec::new();
@@ -79,7 +90,7 @@ fn resume_is_bit_identical_for_every_agent() {
         let mut s = [0.0f32; STATE];
         let mut trace = Vec::new();
         run(&mut first, &mut s, 0, 230, &mut trace);
-        let path = dir.path().join(format!("{kind}.ckpt"));
+        let path = dir.path().join(format!("{kind}_{actor_replay}.ckpt"));
         save_checkpoint(&path, &first).unwrap();
         drop(first);
         let mut resumed: AnyAgent = load_checkpoint(&path).unwrap();
