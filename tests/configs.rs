@@ -20,3 +20,16 @@ fn smoke_toml_parses() {
     let c = load("smoke.toml");
     assert!(c.collect.steps < Config::default().collect.steps);
 }
+
+#[test]
+fn options_that_are_off_stay_out_of_the_recorded_config() {
+    // Off, `agent.cacla.actor_replay` is not written, so runs recorded before it existed still
+    // match the current default; on, it is written and read back.
+    let off = Config::default();
+    assert!(!off.to_toml().contains("actor_replay"));
+    let mut on = Config::default();
+    on.agent.cacla.actor_replay = true;
+    let text = on.to_toml();
+    assert!(text.contains("actor_replay = true"), "{text}");
+    assert_eq!(Config::from_toml(&text, "recorded").unwrap(), on);
+}

@@ -66,7 +66,9 @@ pub struct CaclaConfig {
     /// positive TD error under the pre-step critic, `y_b - V(s_b) > 0`, the actor moves
     /// towards its stored action (one SGD step on the mean of `0.5 |actor(s_b) - a_b|^2` over
     /// those samples, learning rate `lr_actor`). It applies the CACLA rule to what the agent
-    /// found earlier as well as to the newest transition. Default false.
+    /// found earlier as well as to the newest transition. Default false. Left out of the
+    /// serialised config while false (runs made before it stay up to date).
+    #[serde(skip_serializing_if = "super::is_false")]
     pub actor_replay: bool,
 }
 

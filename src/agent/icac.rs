@@ -83,7 +83,7 @@ pub struct IcacConfig {
     /// `V_I` of the same shape learns the intrinsic reward only from the same minibatch and
     /// always bootstraps (reaching the goal does not end the intrinsic return); the actor moves
     /// towards the taken action when `delta_ext + intrinsic_weight * delta_int > 0`.
-    #[serde(skip_serializing_if = "is_false")]
+    #[serde(skip_serializing_if = "super::is_false")]
     pub intrinsic_critic: bool,
     /// Discount `gamma_I` of the intrinsic return (with `intrinsic_critic`). Default 0.99, the
     /// external discount (paper Sec. 4); below 1 because that return never ends.
@@ -97,9 +97,6 @@ pub struct IcacConfig {
 
 // The intrinsic-critic fields are left out of the serialised config while at their defaults, so
 // configs without them keep their text and hash (and runs made before them stay up to date).
-fn is_false(v: &bool) -> bool {
-    !*v
-}
 fn is_default_intrinsic_gamma(v: &f32) -> bool {
     *v == IcacConfig::default().intrinsic_gamma
 }

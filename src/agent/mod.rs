@@ -137,6 +137,12 @@ pub(crate) fn check_len(
     Ok(())
 }
 
+/// `!v`: for options that are left out of a serialised config while off, so that configs
+/// written before the option existed keep their text and hash (older runs stay up to date).
+pub(crate) fn is_false(v: &bool) -> bool {
+    !*v
+}
+
 /// Checks that all values are finite.
 pub(crate) fn check_finite(what: &'static str, v: &[f32]) -> Result<(), AgentError> {
     if v.iter().all(|x| x.is_finite()) {
