@@ -66,7 +66,13 @@ pub struct IcacConfig {
     /// transitions, short enough to follow learning).
     pub error_window: usize,
     /// Number of most recent averages kept per node; LP compares the oldest with the newest.
-    /// Default 20 (ICAC; LP is the drop of the average error over 20 steps).
+    /// Default 2: the paper's Sec. 3, "the change between two consecutive average prediction
+    /// errors". (The issue's reading, after the authors' later public code, keeps 20: LP is
+    /// then the drop of the average error over 20 steps, and it is most of the intrinsic
+    /// reward, std ~0.1-0.15 per step; with 2 the intrinsic reward is mostly the perception
+    /// error, std ~0.04-0.05.) Measured, sparse task, slow features, seeds 0-19: ICAC with 2
+    /// beat CACLA on 15 of 20 seeds (28.2 final steps against 32.0; 7 of 10 on seeds 10-19,
+    /// checked after choosing on 0-9); with 20 it tied (4 of 10 on seeds 0-9).
     pub average_window: usize,
     /// Hidden tanh units of every forward model. Default 20 (paper Sec. 4: "The predictors are
     /// 2-layer MLPs", same size as actor and critic).
@@ -111,7 +117,7 @@ impl Default for IcacConfig {
             w_per: 0.1,
             center_rate: 0.001,
             error_window: 40,
-            average_window: 20,
+            average_window: 2,
             predictor_hidden: 20,
             predictor_lr: 0.01,
             intrinsic_critic: false,
