@@ -167,9 +167,8 @@ struct Scratch {
     batch_ws: BatchWorkspace,
     mb: MiniBatch,
     targets: Vec<f32>,
-    /// Actor-replay buffers: per-sample TD errors / weights, and the actor's workspace.
+    /// Actor replay: per-sample TD errors (then the rule's 0/1 weights), the actor's workspace.
     deltas: Vec<f32>,
-    weights: Vec<f32>,
     actor_ws: BatchWorkspace,
 }
 
@@ -219,7 +218,6 @@ impl Cacla {
             targets: Vec::with_capacity(config.batch_size),
             ws: Workspace::new(),
             deltas: Vec::new(),
-            weights: Vec::new(),
             actor_ws: BatchWorkspace::default(),
         };
         Ok(Cacla {
@@ -499,13 +497,13 @@ impl Cacla {
         }
         if self.config.actor_replay {
             // CACLA rule on the replayed samples: towards a_b where delta_b > 0.
-            sc.weights.clear();
-            sc.weights
-                .extend(sc.deltas.iter().map(|&d| if d > 0.0 { 1.0 } else { 0.0 }));
+            for d in &mut sc.deltas {
+                *d = if *d > 0.0 { 1.0 } else { 0.0 };
+            }
             let loss = self.actor.train_batch_towards_weighted(
                 &sc.mb.obs,
                 &sc.mb.actions,
-                &sc.weights,
+                &sc.deltas,
                 self.config.lr_actor,
                 &mut sc.actor_ws,
             );

@@ -458,25 +458,7 @@ impl Mlp {
         lr: f32,
         ws: &mut BatchWorkspace,
     ) -> f32 {
-        assert_eq!(
-            targets.len(),
-            self.output_dim() * batch,
-            "MLP batch target size"
-        );
-        self.forward_batch(x, batch, ws);
-        let n = self.n_layers();
-        let inv = 1.0 / batch as f32;
-        let mut loss = 0.0;
-        // dL/dY = (Y - T) / batch, written into the output-layer delta buffer.
-        let (acts, deltas) = (&ws.acts[n - 1], &mut ws.deltas[n - 1]);
-        for ((d, y), t) in deltas.iter_mut().zip(acts).zip(targets) {
-            let e = y - t;
-            loss += 0.5 * e * e;
-            *d = e * inv;
-        }
-        self.backprop_batch(x, ws);
-        sgd_slice(&mut self.params, &ws.grad, lr);
-        loss * inv
+        self.step_towards(x, targets, batch, None, lr, ws)
     }
 
     /// One minibatch SGD step on `sum_b w_b 0.5 |f(x_b) - target_b|^2 / sum_b w_b`: as
@@ -491,28 +473,42 @@ impl Mlp {
         lr: f32,
         ws: &mut BatchWorkspace,
     ) -> f32 {
-        let batch = weights.len();
+        let total: f32 = weights.iter().sum();
+        if total <= 0.0 {
+            return 0.0;
+        }
+        self.step_towards(x, targets, weights.len(), Some((weights, total)), lr, ws)
+    }
+
+    /// The step of both: `weights = None` is weight 1 for every sample (sum = `batch`).
+    fn step_towards(
+        &mut self,
+        x: &[f32],
+        targets: &[f32],
+        batch: usize,
+        weights: Option<(&[f32], f32)>,
+        lr: f32,
+        ws: &mut BatchWorkspace,
+    ) -> f32 {
         assert_eq!(
             targets.len(),
             self.output_dim() * batch,
             "MLP batch target size"
         );
-        let total: f32 = weights.iter().sum();
-        if total <= 0.0 {
-            return 0.0;
-        }
         self.forward_batch(x, batch, ws);
         let n = self.n_layers();
-        let inv = 1.0 / total;
+        let inv = 1.0 / weights.map_or(batch as f32, |(_, total)| total);
         let mut loss = 0.0;
-        // dL/dY[j, b] = w_b (Y[j, b] - T[j, b]) / sum w (feature-major rows of `batch`).
+        // dL/dY[j, b] = w_b (Y[j, b] - T[j, b]) / sum w, written into the output-layer delta
+        // buffer (feature-major rows of `batch`).
         let (acts, deltas) = (&ws.acts[n - 1], &mut ws.deltas[n - 1]);
         for ((drow, yrow), trow) in deltas
             .chunks_exact_mut(batch)
             .zip(acts.chunks_exact(batch))
             .zip(targets.chunks_exact(batch))
         {
-            for (((d, y), t), w) in drow.iter_mut().zip(yrow).zip(trow).zip(weights) {
+            for (b, ((d, y), t)) in drow.iter_mut().zip(yrow).zip(trow).enumerate() {
+                let w = weights.map_or(1.0, |(w, _)| w[b]);
                 let e = y - t;
                 loss += 0.5 * w * e * e;
                 *d = w * e * inv;
