@@ -243,6 +243,178 @@ fn mean_tail(v: &[f64], n: usize) -> f64 {
     }
 }
 
+/// How one episode went (what its `/episode` record holds, less the wall time).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct Episode {
+    steps: u64,
+    extrinsic_return: f64,
+    intrinsic_sum: f64,
+    itm_nodes: u64,
+    reached: bool,
+    final_distance: f32,
+}
+
+impl Episode {
+    fn record(&self, episode: u64, wall_time: f64) -> EpisodeRecord {
+        EpisodeRecord {
+            episode,
+            extrinsic_return: self.extrinsic_return,
+            steps: self.steps,
+            reached: self.reached,
+            mean_intrinsic: self.intrinsic_sum / self.steps.max(1) as f64,
+            itm_nodes: self.itm_nodes,
+            final_distance: f64::from(self.final_distance),
+            wall_time,
+        }
+    }
+}
+
+/// What a run steps through besides the agent and the log: the environment, the observation
+/// pipeline and the step buffers.
+struct Rollout<'c> {
+    cfg: &'c Config,
+    env: ReachEnv,
+    /// Render + SFA (learners on slow features); `None` for the joint-state control and the
+    /// random agent.
+    observer: Option<Observer>,
+    /// [`Observation::Joints`]: the scaled joint angles instead of slow features.
+    oracle: bool,
+    goal_input: GoalInput,
+    /// Renders the logged frames when there is no observer (the random agent).
+    log_renderer: Option<Renderer>,
+    obs: Vec<f32>,
+    next_obs: Vec<f32>,
+    action: [f32; ACTION_DIM],
+    frame: Vec<u8>,
+}
+
+impl Rollout<'_> {
+    /// Starts an episode: a new goal and start pose, and the first observation in `obs`.
+    fn reset(&mut self) -> anyhow::Result<[f32; 3]> {
+        let goal = self.goal_input.apply(self.env.reset()?);
+        observe(
+            self.observer.as_mut(),
+            self.cfg,
+            self.oracle,
+            self.env.joints(),
+            goal,
+            &mut self.obs,
+        )?;
+        Ok(goal)
+    }
+
+    /// One training episode of `agent`: act, step, observe, learn, until the goal is reached
+    /// (terminal) or `task.max_steps` pass (a time-out, not terminal). `/step` records and the
+    /// frames of every `agent.log_frames_every`-th episode go to `writer`. `Ok(Err(where))`
+    /// when a network turned non-finite (the steps before it are logged).
+    fn train_episode(
+        &mut self,
+        agent: &mut dyn Agent,
+        writer: &mut LogWriter,
+        episode: u64,
+    ) -> anyhow::Result<Result<Episode, String>> {
+        let cfg = self.cfg;
+        let goal = self.reset()?;
+        let log_frames = episode % cfg.agent.log_frames_every as u64 == 0;
+        let mut ep = Episode::default();
+        loop {
+            agent.act(&self.obs, &mut self.action);
+            let s = self.env.step(&self.action)?;
+            observe(
+                self.observer.as_mut(),
+                cfg,
+                self.oracle,
+                self.env.joints(),
+                goal,
+                &mut self.next_obs,
+            )?;
+            let info = match agent.learn(&Transition {
+                obs: &self.obs,
+                action: &self.action,
+                reward: s.reward,
+                next_obs: &self.next_obs,
+                // Only reaching the goal ends the return; a time-out bootstraps (see Transition).
+                terminal: s.reached,
+            }) {
+                Ok(i) => i,
+                Err(e @ AgentError::NonFinite { .. }) => {
+                    return Ok(Err(format!(
+                        "episode {episode}, step {}: {e}",
+                        self.env.steps()
+                    )));
+                }
+                Err(e) => return Err(e.into()),
+            };
+            ep.steps += 1;
+            ep.extrinsic_return += f64::from(s.reward);
+            ep.intrinsic_sum += f64::from(info.intrinsic);
+            ep.itm_nodes = info.itm_nodes as u64;
+            ep.final_distance = s.distance;
+            ep.reached = s.reached;
+            // Log time: a global step clock, 1 ms per step, so Foxglove plays episodes in order.
+            let t = log_time(episode, ep.steps);
+            if cfg.agent.log_steps {
+                writer.write_json(
+                    TOPIC_STEP,
+                    t,
+                    &StepRecord {
+                        episode,
+                        step: ep.steps - 1,
+                        joints: self.env.joints(),
+                        action: self.action,
+                        reward: s.reward,
+                        intrinsic: info.intrinsic,
+                        td_error: info.td_error,
+                    },
+                )?;
+            }
+            if log_frames {
+                let px: &[u8] = match (self.observer.as_ref(), self.log_renderer.as_mut()) {
+                    (Some(o), _) => &o.frame,
+                    (None, Some(r)) => {
+                        r.render_one(&arm_boxes(&cfg.arm, self.env.joints()), &mut self.frame)?;
+                        &self.frame
+                    }
+                    (None, None) => &[],
+                };
+                if !px.is_empty() {
+                    writer.write_image(TOPIC_IMAGE, t, cfg.render.width, cfg.render.height, px)?;
+                }
+            }
+            std::mem::swap(&mut self.obs, &mut self.next_obs);
+            if s.reached || s.timed_out {
+                return Ok(Ok(ep));
+            }
+        }
+    }
+
+    /// One test episode ([`crate::config::AgentRunConfig::greedy_episodes`]): the actor's mean
+    /// action, no noise, no learning, a new goal.
+    fn test_episode(&mut self, agent: &mut dyn Agent) -> anyhow::Result<Episode> {
+        let goal = self.reset()?;
+        let mut ep = Episode::default();
+        loop {
+            agent.act_greedy(&self.obs, &mut self.action);
+            let s = self.env.step(&self.action)?;
+            observe(
+                self.observer.as_mut(),
+                self.cfg,
+                self.oracle,
+                self.env.joints(),
+                goal,
+                &mut self.obs,
+            )?;
+            ep.steps += 1;
+            ep.extrinsic_return += f64::from(s.reward);
+            ep.reached = s.reached;
+            ep.final_distance = s.distance;
+            if s.reached || s.timed_out {
+                return Ok(ep);
+            }
+        }
+    }
+}
+
 /// Runs (or resumes) one learning run. `interrupt` is polled every step; when set, the run stops
 /// at the end of the current episode, checkpoints, and closes the log marked incomplete.
 pub fn train_agent(
@@ -258,7 +430,7 @@ pub fn train_agent(
     let state_dim = if oracle { 3 } else { cfg.sfa.output_dim() };
     let obs_dim = state_dim + 3;
     // Observation pipeline (not for the random agent).
-    let (mut observer, sfa_hash) = if needs_obs {
+    let (observer, sfa_hash) = if needs_obs {
         let Some(model) = &opts.sfa_model else {
             bail!(
                 "--agent {} needs slow features: pass --sfa runs/sfa.model (made by train-sfa)",
@@ -304,7 +476,7 @@ pub fn train_agent(
         (None, "none".to_string())
     };
     // Frames for Foxglove are rendered for the random agent too, on the logged episodes only.
-    let mut log_renderer = match &observer {
+    let log_renderer = match &observer {
         None if cfg.agent.log_frames_every <= episodes => Renderer::new(&cfg.render).ok(),
         _ => None,
     };
@@ -397,12 +569,19 @@ pub fn train_agent(
         );
     }
 
-    let goal_input = GoalInput::new(cfg);
+    let mut rollout = Rollout {
+        cfg,
+        env,
+        observer,
+        oracle,
+        goal_input: GoalInput::new(cfg),
+        log_renderer,
+        obs: vec![0.0; obs_dim],
+        next_obs: vec![0.0; obs_dim],
+        action: [0.0; ACTION_DIM],
+        frame: vec![0u8; (cfg.render.width * cfg.render.height) as usize],
+    };
     let t0 = Instant::now();
-    let mut obs = vec![0.0f32; obs_dim];
-    let mut next_obs = vec![0.0f32; obs_dim];
-    let mut action = [0.0f32; ACTION_DIM];
-    let mut frame = vec![0u8; (cfg.render.width * cfg.render.height) as usize];
     let mut total_steps = 0u64;
     let mut complete = true;
     let mut failure: Option<String> = None;
@@ -414,99 +593,22 @@ pub fn train_agent(
             complete = false;
             break;
         }
-        let goal = goal_input.apply(env.reset()?);
-        let log_frames = episode % cfg.agent.log_frames_every as u64 == 0;
-        observe(observer.as_mut(), cfg, oracle, env.joints(), goal, &mut obs)?;
-        let (mut ret, mut intrinsic_sum, mut itm_nodes) = (0.0f64, 0.0f64, 0u64);
-        let mut last_distance = env.distance();
-        let mut reached = false;
-        loop {
-            agent.act(&obs, &mut action);
-            let s = env.step(&action)?;
-            observe(
-                observer.as_mut(),
-                cfg,
-                oracle,
-                env.joints(),
-                goal,
-                &mut next_obs,
-            )?;
-            let info = match agent.learn(&Transition {
-                obs: &obs,
-                action: &action,
-                reward: s.reward,
-                next_obs: &next_obs,
-                terminal: s.reached,
-            }) {
-                Ok(i) => i,
-                Err(e @ AgentError::NonFinite { .. }) => {
-                    failure = Some(format!("episode {episode}, step {}: {e}", env.steps()));
-                    break;
-                }
-                Err(e) => return Err(e.into()),
-            };
-            total_steps += 1;
-            ret += f64::from(s.reward);
-            intrinsic_sum += f64::from(info.intrinsic);
-            itm_nodes = info.itm_nodes as u64;
-            last_distance = s.distance;
-            reached = s.reached;
-            // Log time: a global step clock, 1 ms per step, so Foxglove plays episodes in order.
-            let t = log_time(episode, env.steps() as u64);
-            if cfg.agent.log_steps {
-                writer.write_json(
-                    TOPIC_STEP,
-                    t,
-                    &StepRecord {
-                        episode,
-                        step: env.steps() as u64 - 1,
-                        joints: env.joints(),
-                        action,
-                        reward: s.reward,
-                        intrinsic: info.intrinsic,
-                        td_error: info.td_error,
-                    },
-                )?;
-            }
-            if log_frames {
-                let px: &[u8] = match (observer.as_ref(), log_renderer.as_mut()) {
-                    (Some(o), _) => &o.frame,
-                    (None, Some(r)) => {
-                        r.render_one(&arm_boxes(&cfg.arm, env.joints()), &mut frame)?;
-                        &frame
-                    }
-                    (None, None) => &[],
-                };
-                if !px.is_empty() {
-                    writer.write_image(TOPIC_IMAGE, t, cfg.render.width, cfg.render.height, px)?;
-                }
-            }
-            std::mem::swap(&mut obs, &mut next_obs);
-            if s.reached || s.timed_out {
+        let ep = match rollout.train_episode(&mut agent, &mut writer, episode)? {
+            Ok(ep) => ep,
+            Err(at) => {
+                failure = Some(at);
+                complete = false;
                 break;
             }
-        }
-        if failure.is_some() {
-            complete = false;
-            break;
-        }
-        let steps = env.steps();
-        returns.push(ret);
-        steps_hist.push(steps as f64);
+        };
+        total_steps += ep.steps;
+        returns.push(ep.extrinsic_return);
+        steps_hist.push(ep.steps as f64);
         let wall = wall_offset + t0.elapsed().as_secs_f64();
         writer.write_json(
             TOPIC_EPISODE,
-            log_time(episode, steps as u64),
-            &EpisodeRecord {
-                episode,
-                extrinsic_return: ret,
-                steps: steps as u64,
-                reached,
-                mean_intrinsic: intrinsic_sum / steps.max(1) as f64,
-                itm_nodes,
-                final_distance: f64::from(last_distance),
-                wall_time: wall,
-            },
+            log_time(episode, ep.steps),
+            &ep.record(episode, wall),
         )?;
         episode += 1;
         progress.set_position(episode);
@@ -519,7 +621,14 @@ pub fn train_agent(
         let done = episode as usize == episodes;
         if !done && episode % cfg.agent.checkpoint_every as u64 == 0 {
             save(
-                &ckpt_path, opts, cfg, &sfa_hash, episode, wall, &env, &agent,
+                &ckpt_path,
+                opts,
+                cfg,
+                &sfa_hash,
+                episode,
+                wall,
+                &rollout.env,
+                &agent,
             )?;
         }
     }
@@ -527,39 +636,19 @@ pub fn train_agent(
     // learning, new goals; only after a complete run, so a resumed run does them once.
     let mut greedy_steps: Vec<f64> = Vec::new();
     let mut greedy_reached = 0usize;
-    if complete && failure.is_none() {
+    if complete {
         for k in 0..cfg.agent.greedy_episodes as u64 {
             if interrupt.load(Ordering::SeqCst) {
                 break;
             }
-            let goal = goal_input.apply(env.reset()?);
-            observe(observer.as_mut(), cfg, oracle, env.joints(), goal, &mut obs)?;
-            let mut ret = 0.0f64;
-            let s = loop {
-                agent.act_greedy(&obs, &mut action);
-                let s = env.step(&action)?;
-                observe(observer.as_mut(), cfg, oracle, env.joints(), goal, &mut obs)?;
-                ret += f64::from(s.reward);
-                if s.reached || s.timed_out {
-                    break s;
-                }
-            };
-            let steps = env.steps();
-            greedy_steps.push(steps as f64);
-            greedy_reached += usize::from(s.reached);
+            let ep = rollout.test_episode(&mut agent)?;
+            greedy_steps.push(ep.steps as f64);
+            greedy_reached += usize::from(ep.reached);
+            let wall = wall_offset + t0.elapsed().as_secs_f64();
             writer.write_json(
                 TOPIC_GREEDY_EPISODE,
-                log_time(episode + k, steps as u64),
-                &EpisodeRecord {
-                    episode: k,
-                    extrinsic_return: ret,
-                    steps: steps as u64,
-                    reached: s.reached,
-                    mean_intrinsic: 0.0,
-                    itm_nodes: 0,
-                    final_distance: f64::from(s.distance),
-                    wall_time: wall_offset + t0.elapsed().as_secs_f64(),
-                },
+                log_time(episode + k, ep.steps),
+                &ep.record(k, wall),
             )?;
         }
     }
@@ -569,7 +658,14 @@ pub fn train_agent(
     if !complete && failure.is_none() {
         // Interrupted between episodes: checkpoint so that --resume continues from here.
         save(
-            &ckpt_path, opts, cfg, &sfa_hash, episode, wall, &env, &agent,
+            &ckpt_path,
+            opts,
+            cfg,
+            &sfa_hash,
+            episode,
+            wall,
+            &rollout.env,
+            &agent,
         )?;
     }
     let mut extra = BTreeMap::new();
@@ -695,5 +791,88 @@ mod tests {
             gi.mean,
             gi.std
         );
+    }
+
+    /// An agent that acts 0 and records the terminal flag of every transition it learns.
+    #[derive(Default)]
+    struct Spy {
+        terminals: Vec<bool>,
+    }
+
+    impl Agent for Spy {
+        fn act(&mut self, _obs: &[f32], action: &mut [f32]) {
+            action.fill(0.0);
+        }
+        fn act_greedy(&mut self, obs: &[f32], action: &mut [f32]) {
+            self.act(obs, action)
+        }
+        fn learn(&mut self, t: &Transition) -> Result<crate::agent::StepInfo, AgentError> {
+            self.terminals.push(t.terminal);
+            Ok(Default::default())
+        }
+        fn needs_observation(&self) -> bool {
+            true
+        }
+        fn name(&self) -> &'static str {
+            "spy"
+        }
+    }
+
+    /// Three one-step episodes (`task.max_steps = 1`) with goal region `radius`, on the joint
+    /// state; returns the spy's terminal flags and the episodes.
+    fn one_step_episodes(radius: f32) -> (Vec<bool>, Vec<Episode>) {
+        let mut cfg = Config::default();
+        cfg.task.max_steps = 1;
+        cfg.task.goal_radius = radius;
+        let dir = tempfile::tempdir().unwrap();
+        let provenance = Provenance {
+            kind: "agent".into(),
+            seed: 0,
+            config_toml: cfg.to_toml(),
+            config_hash: cfg.hash(),
+            command: "test".into(),
+        };
+        let mut writer = LogWriter::create(&dir.path().join("t.mcap"), provenance).unwrap();
+        writer
+            .add_channel(TOPIC_STEP, "sfa_icac.Step", STEP_SCHEMA)
+            .unwrap();
+        writer
+            .add_channel(TOPIC_IMAGE, "foxglove.RawImage", RAW_IMAGE_SCHEMA)
+            .unwrap();
+        cfg.agent.log_frames_every = usize::MAX; // not the random agent: nothing to render
+        let mut rollout = Rollout {
+            cfg: &cfg,
+            env: ReachEnv::new(&cfg, RewardKind::Sparse, 1).unwrap(),
+            observer: None,
+            oracle: true,
+            goal_input: GoalInput::new(&cfg),
+            log_renderer: None,
+            obs: vec![0.0; 6],
+            next_obs: vec![0.0; 6],
+            action: [0.0; ACTION_DIM],
+            frame: Vec::new(),
+        };
+        let mut spy = Spy::default();
+        let eps = (1..4)
+            .map(|k| {
+                rollout
+                    .train_episode(&mut spy, &mut writer, k)
+                    .unwrap()
+                    .unwrap()
+            })
+            .collect();
+        (spy.terminals, eps)
+    }
+
+    #[test]
+    fn a_time_out_reaches_the_learner_as_non_terminal_and_a_reach_as_terminal() {
+        // Goal region of 1 mm: no episode reaches it in one step, each times out.
+        let (terminals, eps) = one_step_episodes(1e-3);
+        assert!(eps.iter().all(|e| e.steps == 1 && !e.reached), "{eps:?}");
+        assert_eq!(terminals, [false; 3], "a time-out was stored as terminal");
+        // A region larger than the arm's reach: every first step reaches it.
+        let (terminals, eps) = one_step_episodes(10.0);
+        assert!(eps.iter().all(|e| e.steps == 1 && e.reached), "{eps:?}");
+        assert_eq!(terminals, [true; 3]);
     }
 }

@@ -293,3 +293,55 @@ fn wrong_widths_and_nan_inputs_are_errors() {
         .unwrap_err();
     assert!(matches!(err, AgentError::NonFiniteInput("obs")));
 }
+
+/// Two CACLA learners from one seed whose replay buffers hold the same transitions except for
+/// their next states (`next_a`, `next_b`), all `terminal`; each then learns one online
+/// transition (also differing only in its next state). Returns their critics afterwards.
+fn critics_after_replay_with_next_states(
+    terminal: bool,
+    next_a: f32,
+    next_b: f32,
+) -> (Vec<f32>, Vec<f32>) {
+    let cfg = CaclaConfig {
+        batch_size: 8,
+        replay_capacity: 100,
+        ..CaclaConfig::default()
+    };
+    let run = |next: f32| {
+        let mut agent = Cacla::new(2, 1, &cfg, 9).unwrap();
+        for i in 0..30 {
+            let x = i as f32 * 0.05 - 0.7;
+            agent
+                .replay_mut()
+                .push(&Transition {
+                    obs: &[x, 0.2],
+                    action: &[0.1],
+                    reward: x,
+                    next_obs: &[next + x, -next],
+                    terminal,
+                })
+                .unwrap();
+        }
+        agent
+            .learn(&Transition {
+                obs: &[0.1, 0.2],
+                action: &[0.3],
+                reward: 1.0,
+                next_obs: &[next, next],
+                terminal,
+            })
+            .unwrap();
+        agent.critic().params().to_vec()
+    };
+    (run(next_a), run(next_b))
+}
+
+#[test]
+fn replayed_terminal_transitions_do_not_bootstrap() {
+    // The critic's minibatch targets are y_b = r_b for terminal samples (no gamma V(s'_b)), so
+    // what the next states were cannot matter to the update; for non-terminal samples it must.
+    let (a, b) = critics_after_replay_with_next_states(true, 0.9, -2.5);
+    assert_eq!(a, b, "terminal replayed samples bootstrapped on V(s')");
+    let (a, b) = critics_after_replay_with_next_states(false, 0.9, -2.5);
+    assert_ne!(a, b, "non-terminal samples must bootstrap on V(s')");
+}

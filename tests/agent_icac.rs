@@ -229,3 +229,89 @@ fn centred_intrinsic_reward_has_zero_mean_and_keeps_its_variation() {
         "centring removed the signal: {centred_sd} vs {raw_sd}"
     );
 }
+
+/// One ICAC learning step from state `s` to `s_next` (goal 0.5, a fixed action).
+fn learn_step(agent: &mut Icac, s: [f32; 2], s_next: [f32; 2]) {
+    let obs = [s[0], s[1], 0.5];
+    let next_obs = [s_next[0], s_next[1], 0.5];
+    agent
+        .learn(&Transition {
+            obs: &obs,
+            action: &[0.3, -0.2],
+            reward: -1.0,
+            next_obs: &next_obs,
+            terminal: false,
+        })
+        .unwrap();
+}
+
+/// The map's nodes as `(id, weight)`, in id order.
+fn nodes(agent: &Icac) -> Vec<(u32, Vec<f32>)> {
+    let itm = agent.itm();
+    itm.node_ids()
+        .map(|id| (id, itm.weight(id).to_vec()))
+        .collect()
+}
+
+#[test]
+fn an_inserted_node_starts_with_an_empty_error_history() {
+    // Module docs: a new node copies its parent's forward model, but its learning progress
+    // starts empty (the copied model has not yet been tried on the new region).
+    let mut agent = small_icac(4);
+    for _ in 0..5 {
+        learn_step(&mut agent, [0.0, 0.0], [0.0, 0.0]);
+    }
+    assert_eq!(agent.itm().len(), 1);
+    let parent = agent.itm().node_ids().next().unwrap();
+    // s_{t+1} far beyond e_max = 0.5 from the only node: a second node is inserted there.
+    learn_step(&mut agent, [0.0, 0.0], [2.0, 0.0]);
+    let ids: Vec<u32> = agent.itm().node_ids().collect();
+    assert_eq!(ids.len(), 2, "{:?}", nodes(&agent));
+    let child = *ids.iter().find(|&&id| id != parent).unwrap();
+    let progress = |id| &agent.itm().payload(id).unwrap().progress;
+    assert_eq!(progress(parent).errors_recorded(), 6);
+    assert_eq!(
+        progress(child).errors_recorded(),
+        0,
+        "the inserted node inherited its parent's error history"
+    );
+    assert_eq!(progress(child).progress(), 0.0);
+    assert_eq!(agent.predictor(child), agent.predictor(parent));
+}
+
+#[test]
+fn the_node_nearest_to_s_t_learns_the_transition_and_no_other() {
+    // Paper Sec. 3: the forward model of the node that best matches the current state s_t
+    // predicts s_{t+1} and is the one trained. With s_t and s_{t+1} at different nodes, only
+    // the s_t node's predictor (and error history) may change.
+    let mut agent = small_icac(5);
+    learn_step(&mut agent, [0.0, 0.0], [0.0, 0.0]);
+    learn_step(&mut agent, [0.0, 0.0], [2.0, 0.0]);
+    let map = nodes(&agent);
+    assert_eq!(map.len(), 2, "{map:?}");
+    // A's predictor moved on the second step, so the two models differ from here on.
+    learn_step(&mut agent, [0.0, 0.0], [0.0, 0.0]);
+    for (from, to) in [(0, 1), (1, 0)] {
+        let (a, b) = (&map[from], &map[to]);
+        let before = |id| agent.predictor(id).unwrap().clone();
+        let (pa, pb) = (before(a.0), before(b.0));
+        let errors_b = agent.itm().payload(b.0).unwrap().progress.errors_recorded();
+        let w = |n: &(u32, Vec<f32>)| [n.1[0], n.1[1]];
+        learn_step(&mut agent, w(a), w(b));
+        assert_eq!(agent.itm().len(), 2, "{:?}", nodes(&agent));
+        assert_ne!(
+            agent.predictor(a.0).unwrap(),
+            &pa,
+            "s_t's node did not learn"
+        );
+        assert_eq!(
+            agent.predictor(b.0).unwrap(),
+            &pb,
+            "s_(t+1)'s node learned the transition"
+        );
+        assert_eq!(
+            agent.itm().payload(b.0).unwrap().progress.errors_recorded(),
+            errors_b
+        );
+    }
+}

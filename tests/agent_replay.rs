@@ -95,3 +95,33 @@ fn wrong_widths_are_rejected() {
     assert!(err.to_string().contains("expected 2"), "{err}");
     assert!(ReplayBuffer::new(2, 1, 0).is_err());
 }
+
+#[test]
+fn sampling_draws_its_indices_from_the_callers_generator() {
+    // Reproducibility hangs on this: the batch is `batch` uniform draws `random_range(0..len)`
+    // from the generator passed in (the agent's own seeded stream), in order, and nothing else.
+    use rand::Rng;
+    let mut buf = ReplayBuffer::new(2, 1, 100).unwrap();
+    for i in 0..100 {
+        push(&mut buf, i);
+    }
+    let mut mb = MiniBatch::with_capacity(2, 1, 32);
+    for seed in [3u64, 4] {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut mirror = rng.clone();
+        buf.sample(32, &mut rng, &mut mb);
+        // Filled to capacity without wrapping: slot k holds transition k.
+        let expected: Vec<f32> = (0..32)
+            .map(|_| mirror.random_range(0..100u32) as f32)
+            .collect();
+        assert_eq!(mb.rewards, expected, "seed {seed}");
+        // The caller's stream advanced by exactly those draws.
+        assert_eq!(rng.random::<u64>(), mirror.random::<u64>());
+    }
+    // Other seeds, other batches.
+    let draw = |seed: u64, mb: &mut MiniBatch, buf: &mut ReplayBuffer| {
+        buf.sample(32, &mut ChaCha8Rng::seed_from_u64(seed), mb);
+        mb.rewards.clone()
+    };
+    assert_ne!(draw(3, &mut mb, &mut buf), draw(4, &mut mb, &mut buf));
+}

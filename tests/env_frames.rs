@@ -1,10 +1,11 @@
 //! The goal is never drawn: two different goals at the same joints give identical frames, and
-//! different joints give different frames.
+//! different joints give different frames. A state()/restore() round trip continues every random
+//! stream of the environment (goals and start poses).
 
 use sfa_icac::config::Config;
 use sfa_icac::env::ReachEnv;
 use sfa_icac::render::{arm::arm_boxes, Renderer};
-use sfa_icac::task::RewardKind;
+use sfa_icac::task::{RewardKind, StartPose};
 
 #[test]
 fn goals_are_invisible_and_joints_are_not() {
@@ -40,4 +41,36 @@ fn goals_are_invisible_and_joints_are_not() {
         frame(&mut r, &a),
         "moving the base did not change the frame"
     );
+}
+
+/// The goal and the measured start pose of each of the next `n` episodes.
+fn next_starts(env: &mut ReachEnv, n: usize) -> Vec<([f32; 3], [f32; 3])> {
+    (0..n)
+        .map(|_| {
+            let goal = env.reset().unwrap();
+            (goal, env.joints())
+        })
+        .collect()
+}
+
+#[test]
+fn restore_continues_the_goal_and_start_pose_streams() {
+    // A resumed run builds its environment from the same seed and restores the checkpointed
+    // state: its next episodes must start where the uninterrupted run's do, start poses included.
+    let mut cfg = Config::default();
+    cfg.task.start = StartPose::Random;
+    let mut a = ReachEnv::new(&cfg, RewardKind::Sparse, 5).unwrap();
+    next_starts(&mut a, 3);
+    let state = a.state();
+    let expected = next_starts(&mut a, 4);
+    let mut b = ReachEnv::new(&cfg, RewardKind::Sparse, 5).unwrap();
+    b.restore(&state).unwrap();
+    let got = next_starts(&mut b, 4);
+    assert_eq!(
+        got, expected,
+        "restored environment drew other goals or start poses"
+    );
+    // The poses are really drawn (not all upright) and differ between episodes.
+    assert!(got.iter().all(|(_, q)| q.iter().any(|v| v.abs() > 1e-3)));
+    assert_ne!(got[0].1, got[1].1);
 }

@@ -223,3 +223,32 @@ fn pearson_is_one_for_a_line_minus_one_reversed_and_undefined_when_constant() {
     assert_eq!(pearson(&a, &[5.0; 4]), None);
     assert_eq!(pearson(&[1.0], &[2.0]), None);
 }
+
+#[test]
+fn bootstrap_ci_bounds_are_the_alpha_and_one_minus_alpha_quantiles_of_the_resampled_means() {
+    // Recompute the documented procedure independently: ChaCha8 seeded with `seed`, n uniform
+    // draws with replacement per resample, the sorted means, and the (1-level)/2 and (1+level)/2
+    // type-7 quantiles. A bound taken at another quantile (e.g. `level` for the upper one)
+    // moves it.
+    use rand::{Rng, SeedableRng};
+    let values = [3.0, 9.0, 1.0, 12.0, 4.0, 7.5, 2.0];
+    for (level, resamples, seed) in [(0.95, 2000, 11u64), (0.8, 1501, 3), (0.5, 999, 0)] {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let n = values.len();
+        let mut means: Vec<f64> = (0..resamples)
+            .map(|_| (0..n).map(|_| values[rng.random_range(0..n)]).sum::<f64>() / n as f64)
+            .collect();
+        means.sort_by(f64::total_cmp);
+        let q = |p: f64| {
+            let h = (resamples - 1) as f64 * p;
+            let (lo, hi) = (h.floor() as usize, h.ceil() as usize);
+            means[lo] + (h - lo as f64) * (means[hi] - means[lo])
+        };
+        let ci = bootstrap_mean_ci(&values, resamples, level, seed).unwrap();
+        let alpha = (1.0 - level) / 2.0;
+        assert_eq!(ci.low, q(alpha), "level {level}: lower bound");
+        assert_eq!(ci.high, q(1.0 - alpha), "level {level}: upper bound");
+        // Sanity of the recomputation itself: the two bounds differ from the `level` quantile.
+        assert!(ci.high != q(level), "level {level}");
+    }
+}

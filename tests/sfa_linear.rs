@@ -191,3 +191,52 @@ fn rank_deficient_input_is_finite_and_reports_drops() {
     let a: Vec<f64> = (0..n).map(|t| x[(0, t)] as f64).collect();
     assert!(corr(&y0, &a).abs() > 0.999);
 }
+
+/// Moments of `rows` (one signal per row), every consecutive pair a derivative pair.
+fn moments_of(rows: &[Vec<f64>]) -> Moments {
+    let n = rows[0].len();
+    let x = DMatrix::<f64>::from_fn(rows.len(), n, |i, t| rows[i][t]);
+    let mut m = Moments::new(rows.len());
+    m.add_block(&x, n, &all_pairs(n));
+    m
+}
+
+#[test]
+fn whitening_drops_directions_below_the_relative_threshold() {
+    // Two unit-scale signals and a third with 1e-10 of their variance (fast, so an unthresholded
+    // whitening would blow it up to unit variance and keep it). The relative threshold (1e-6 of
+    // the largest eigenvalue) must drop it; the absolute floor alone (1e-12) would keep it.
+    let n = 4000;
+    let a: Vec<f64> = (0..n).map(|t| (t as f64 * 0.003).sin()).collect();
+    let b: Vec<f64> = (0..n).map(|t| (t as f64 * 0.011).cos()).collect();
+    let c: Vec<f64> = (0..n)
+        .map(|t| 1e-5 * if t % 2 == 0 { 1.0 } else { -1.0 })
+        .collect();
+    let m = moments_of(&[a.clone(), b, c]);
+    let (l, info) = solve_linear_sfa_f64(&m, 3, params());
+    assert_eq!(info.dropped, 1, "{info:?}");
+    assert_eq!(info.missing, 1);
+    assert_eq!(info.delta.len(), 2);
+    // No output uses the dropped direction, and the slowest output is still `a`.
+    assert!(
+        l.w.column(2).iter().all(|&w| w == 0.0 || w.abs() < 1e-3),
+        "{}",
+        l.w
+    );
+    let y0: Vec<f64> = (0..n)
+        .map(|t| l.w[(0, 0)] * a[t] + l.w[(0, 1)] * (t as f64 * 0.011).cos())
+        .collect();
+    assert!(corr(&y0, &a).abs() > 0.999);
+    // With the relative threshold below that variance ratio, the direction is kept.
+    let loose = SolveParams {
+        rel_threshold: 1e-12,
+        min_variance: 1e-15,
+        noise_var: 0.0,
+    };
+    assert_eq!(solve_linear_sfa_f64(&m, 3, loose).1.dropped, 0);
+    // The absolute floor: every direction of a signal scaled below it is dropped.
+    let tiny: Vec<f64> = (0..n).map(|t| 1e-8 * (t as f64 * 0.003).sin()).collect();
+    let m = moments_of(&[tiny]);
+    let (_, info) = solve_linear_sfa_f64(&m, 1, params());
+    assert_eq!((info.dropped, info.missing), (1, 1));
+}

@@ -297,3 +297,54 @@ fn input_errors_are_clear() {
         "{e}"
     );
 }
+
+#[test]
+fn chunking_does_not_change_the_model() {
+    // Training streams the frames in chunks of `chunk_frames`. The derivative pair that straddles
+    // a chunk edge (last frame of one chunk, first of the next) must be kept and pairs across a
+    // sequence boundary dropped, so that any chunking sees the same moments: several chunks (of a
+    // size that divides neither sequence) give the model of one chunk, up to rounding.
+    let data = moving_blob(16, 16, &[500, 400], 21);
+    let test_data = moving_blob(16, 16, &[300], 22);
+    let one = SfaConfig {
+        chunk_frames: 2000,
+        ..small_cfg(true)
+    };
+    let many = SfaConfig {
+        chunk_frames: 37,
+        ..small_cfg(true)
+    };
+    let (net1, rep1) = train(&one, &data.frames(), 0, false).unwrap();
+    let (net2, rep2) = train(&many, &data.frames(), 0, false).unwrap();
+    let close = |a: &[f64], b: &[f64], what: &str| {
+        assert_eq!(a.len(), b.len());
+        for (x, y) in a.iter().zip(b) {
+            assert!(
+                (x - y).abs() <= 1e-4 * x.abs().max(1e-3),
+                "{what}: {a:?} vs {b:?}"
+            );
+        }
+    };
+    for (l1, l2) in rep1.layers.iter().zip(&rep2.layers) {
+        assert_eq!(l1.samples_per_node, l2.samples_per_node);
+        for (d1, d2) in l1.delta.iter().zip(&l2.delta) {
+            close(d1, d2, &format!("layer {} Delta", l1.layer));
+        }
+    }
+    close(&rep1.output_delta, &rep2.output_delta, "output Delta");
+    // The features agree too, up to each feature's sign (an eigenvector's sign is arbitrary).
+    let (f1, f2) = (features(&net1, &test_data), features(&net2, &test_data));
+    let dim = net1.output_dim();
+    for k in 0..dim {
+        let col = |f: &[f32]| f.iter().skip(k).step_by(dim).copied().collect::<Vec<f32>>();
+        let (a, b) = (col(&f1), col(&f2));
+        let dot: f32 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
+        let sign = dot.signum();
+        let worst = a
+            .iter()
+            .zip(&b)
+            .map(|(x, y)| (x - sign * y).abs())
+            .fold(0.0f32, f32::max);
+        assert!(worst < 1e-2, "feature {k}: largest difference {worst}");
+    }
+}
