@@ -56,7 +56,12 @@ fn student_t_cdf_matches_closed_forms() {
 }
 
 #[test]
-fn incomplete_beta_and_ln_gamma_match_reference_values() {
+fn statrs_special_functions_match_the_mpmath_references() {
+    // statrs replaced our continued fraction and Lanczos ln_gamma: it must give the values (and
+    // so the p-values) those did, at the same tolerances.
+    use statrs::function::beta::beta_reg;
+    use statrs::function::gamma::ln_gamma;
+    let regularized_incomplete_beta = |x: f64, a: f64, b: f64| beta_reg(a, b, x);
     assert_abs_diff_eq!(
         regularized_incomplete_beta(0.3, 2.5, 1.5),
         0.088_943_723_170_665_59,

@@ -1,7 +1,7 @@
 //! eval::stats: the arithmetic behind Table 1 and the curves: means, sample standard deviation,
 //! Pearson's correlation, the trailing moving average, the percentile bootstrap confidence
-//! interval over seeds, Welch's t-test and the Student-t CDF (via the regularized incomplete
-//! beta function, implemented here).
+//! interval over seeds, Welch's t-test and the Student-t CDF (via statrs's regularized
+//! incomplete beta function).
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -169,7 +169,7 @@ pub fn student_t_two_sided_p(t: f64, df: f64) -> f64 {
     if t.is_infinite() {
         return 0.0;
     }
-    regularized_incomplete_beta(df / (df + t * t), df / 2.0, 0.5).clamp(0.0, 1.0)
+    incomplete_beta(df / (df + t * t), df / 2.0, 0.5).clamp(0.0, 1.0)
 }
 
 /// Student-t cumulative distribution function `F(t; df)`, for real `df > 0`:
@@ -185,7 +185,7 @@ pub fn student_t_cdf(t: f64, df: f64) -> f64 {
     if t == f64::NEG_INFINITY {
         return 0.0;
     }
-    let tail = 0.5 * regularized_incomplete_beta(df / (df + t * t), df / 2.0, 0.5);
+    let tail = 0.5 * incomplete_beta(df / (df + t * t), df / 2.0, 0.5);
     if t >= 0.0 {
         1.0 - tail
     } else {
@@ -193,106 +193,9 @@ pub fn student_t_cdf(t: f64, df: f64) -> f64 {
     }
 }
 
-/// Natural log of the gamma function for `x > 0`, by the Lanczos approximation with g = 7 and
-/// nine coefficients (Lanczos 1964; coefficients as in Numerical Recipes 3rd ed. / Boost), with the
-/// reflection formula for `x < 0.5`. Relative error about 1e-15.
-pub fn ln_gamma(x: f64) -> f64 {
-    const G: f64 = 7.0;
-    const C: [f64; 9] = [
-        0.999_999_999_999_809_9,
-        676.520_368_121_885_1,
-        -1_259.139_216_722_402_8,
-        771.323_428_777_653_1,
-        -176.615_029_162_140_6,
-        12.507_343_278_686_905,
-        -0.138_571_095_265_720_12,
-        9.984_369_578_019_572e-6,
-        1.505_632_735_149_311_6e-7,
-    ];
-    if x < 0.5 {
-        // Reflection: Gamma(x) Gamma(1-x) = pi / sin(pi x).
-        let pi = std::f64::consts::PI;
-        return (pi / (pi * x).sin()).abs().ln() - ln_gamma(1.0 - x);
-    }
-    let x = x - 1.0;
-    let mut a = C[0];
-    let t = x + G + 0.5;
-    for (i, c) in C.iter().enumerate().skip(1) {
-        a += c / (x + i as f64);
-    }
-    0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + a.ln()
-}
-
-/// Regularized incomplete beta function `I_x(a, b)` for `a, b > 0`, `0 <= x <= 1`.
-///
-/// Evaluated by its continued fraction (Abramowitz & Stegun 26.5.8) with the modified Lentz
-/// method, using the symmetry `I_x(a,b) = 1 - I_{1-x}(b,a)` where `x > (a+1)/(a+b+2)` so the
-/// fraction converges quickly (Numerical Recipes 3rd ed., sec. 6.4, `betai`/`betacf`).
-pub fn regularized_incomplete_beta(x: f64, a: f64, b: f64) -> f64 {
-    if x.is_nan() || a.is_nan() || b.is_nan() || a <= 0.0 || b <= 0.0 {
-        return f64::NAN;
-    }
-    if x <= 0.0 {
-        return 0.0;
-    }
-    if x >= 1.0 {
-        return 1.0;
-    }
-    // Prefactor x^a (1-x)^b / (a B(a,b)), in logs.
-    let ln_front = ln_gamma(a + b) - ln_gamma(a) - ln_gamma(b) + a * x.ln() + b * (1.0 - x).ln();
-    if x < (a + 1.0) / (a + b + 2.0) {
-        ln_front.exp() * beta_continued_fraction(x, a, b) / a
-    } else {
-        1.0 - ln_front.exp() * beta_continued_fraction(1.0 - x, b, a) / b
-    }
-}
-
-/// The continued fraction of A&S 26.5.8 by the modified Lentz method (NR 3rd ed. `betacf`).
-fn beta_continued_fraction(x: f64, a: f64, b: f64) -> f64 {
-    const MAX_ITER: usize = 10_000;
-    const EPS: f64 = 1e-16;
-    const TINY: f64 = 1e-300;
-    let qab = a + b;
-    let qap = a + 1.0;
-    let qam = a - 1.0;
-    let mut c = 1.0;
-    let mut d = 1.0 - qab * x / qap;
-    if d.abs() < TINY {
-        d = TINY;
-    }
-    d = 1.0 / d;
-    let mut h = d;
-    for m in 1..=MAX_ITER {
-        let m = m as f64;
-        let m2 = 2.0 * m;
-        // Even step: d_{2m} = m (b - m) x / ((a + 2m - 1)(a + 2m)).
-        let aa = m * (b - m) * x / ((qam + m2) * (a + m2));
-        d = 1.0 + aa * d;
-        if d.abs() < TINY {
-            d = TINY;
-        }
-        c = 1.0 + aa / c;
-        if c.abs() < TINY {
-            c = TINY;
-        }
-        d = 1.0 / d;
-        h *= d * c;
-        // Odd step: d_{2m+1} = -(a + m)(a + b + m) x / ((a + 2m)(a + 2m + 1)).
-        let aa = -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2));
-        d = 1.0 + aa * d;
-        if d.abs() < TINY {
-            d = TINY;
-        }
-        c = 1.0 + aa / c;
-        if c.abs() < TINY {
-            c = TINY;
-        }
-        d = 1.0 / d;
-        let del = d * c;
-        h *= del;
-        if (del - 1.0).abs() < EPS {
-            break;
-        }
-    }
-    h
+/// The regularized incomplete beta function `I_x(a, b)`, from statrs (a well-kept crate, in
+/// place of our former continued fraction; `tests/eval_stats.rs` checks it against mpmath);
+/// NaN where it is undefined (`a <= 0`, `b <= 0`, `x` outside [0, 1] or NaN), never a panic.
+fn incomplete_beta(x: f64, a: f64, b: f64) -> f64 {
+    statrs::function::beta::checked_beta_reg(a, b, x).unwrap_or(f64::NAN)
 }

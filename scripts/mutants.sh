@@ -1,0 +1,74 @@
+#!/usr/bin/env bash
+# Mutation testing of the modules that carry the method and the statistics (cargo-mutants).
+#
+#   bash scripts/mutants.sh                      # every group below
+#   bash scripts/mutants.sh src/agent/icac.rs    # only the groups holding these files
+#   MUTANTS_SHARD=1/4 bash scripts/mutants.sh    # one shard of each group (e.g. across machines)
+#
+# Each group runs cargo-mutants on its files with the test targets that exercise them (not the
+# whole suite: the four slow end-to-end targets alone take ~90 s per mutant). A mutant that only
+# a slow target would catch is reported missed: check it by hand before writing a test.
+# Results: target/mutants/<group>/mutants.out/{caught,missed,timeout,unviable}.txt, and a
+# summary table at the end. Builds go to target/mutants-build, shared by every group and run,
+# so only the first run compiles the dependencies (~10 min on 2 cores).
+# Settings (exclusions and why): .cargo/mutants.toml.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+root=$(pwd)
+
+if ! command -v cargo-mutants >/dev/null 2>&1; then
+  echo "mutants: installing cargo-mutants (once) ..."
+  cargo install --locked cargo-mutants@27.1.0
+fi
+bash scripts/setup.sh >/dev/null  # the render tests need lavapipe
+export NODEVICE_SELECT=1
+export CARGO_TARGET_DIR="$root/target/mutants-build"
+
+# group | files (cargo-mutants -f globs) | test targets
+groups=(
+  "stats|src/eval/stats.rs|--test eval_stats --test eval_pipeline"
+  "agent|src/agent/icac.rs src/agent/itm.rs src/agent/cacla.rs src/agent/replay.rs src/agent/random.rs src/agent/mod.rs|--lib --test agent_icac --test agent_itm --test agent_cacla --test agent_replay --test agent_kind --test agent_checkpoint --test agent_nan --test agent_alloc"
+  "mlp|src/agent/mlp.rs|--lib --test agent_mlp --test agent_cacla --test agent_icac --test agent_checkpoint --test agent_alloc"
+  "env|src/env.rs src/task.rs|--lib --test env_frames --test sim_arm --test task_calibration"
+  "sfa|src/sfa/linear.rs src/sfa/expand.rs src/sfa/node.rs src/sfa/network.rs|--lib --test sfa_linear --test sfa_network --test sfa_model_file --test sfa_forward_alloc"
+)
+
+wanted=("$@")
+selected() {  # does group $1 (its files $2) hold one of the files asked for?
+  [ ${#wanted[@]} -eq 0 ] && return 0
+  local f
+  for f in "${wanted[@]}"; do
+    case " $2 " in *" $f "*) return 0 ;; esac
+  done
+  return 1
+}
+
+ran=()
+for g in "${groups[@]}"; do
+  IFS='|' read -r name files tests <<<"$g"
+  selected "$name" "$files" || continue
+  fargs=()
+  for f in $files; do
+    if [ ${#wanted[@]} -eq 0 ] || [[ " ${wanted[*]} " == *" $f "* ]]; then fargs+=(-f "$f"); fi
+  done
+  shard=()
+  [ -n "${MUTANTS_SHARD:-}" ] && shard=(--shard "$MUTANTS_SHARD")
+  echo "mutants: group $name: ${fargs[*]} (tests: $tests)"
+  out="target/mutants/$name"
+  mkdir -p "$out"
+  # Exit 2 = some mutants missed, 3 = some timed out: reported below, not a failure of the run.
+  # shellcheck disable=SC2086
+  cargo mutants --no-shuffle "${fargs[@]}" "${shard[@]}" -o "$out" --timeout-multiplier 3 \
+    -- $tests || { rc=$?; [ $rc -eq 2 ] || [ $rc -eq 3 ] || exit $rc; }
+  ran+=("$name")
+done
+
+echo
+echo "| group | caught | missed | timeout | unviable |"
+echo "|---|---:|---:|---:|---:|"
+for name in "${ran[@]}"; do
+  d="target/mutants/$name/mutants.out"
+  n() { [ -f "$d/$1.txt" ] && grep -c . "$d/$1.txt" || echo 0; }
+  echo "| $name | $(n caught) | $(n missed) | $(n timeout) | $(n unviable) |"
+done
+echo "missed mutants: target/mutants/<group>/mutants.out/missed.txt"
