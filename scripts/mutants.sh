@@ -8,9 +8,11 @@
 # Each group runs cargo-mutants on its files with the test targets that exercise them (not the
 # whole suite: the four slow end-to-end targets alone take ~90 s per mutant). A mutant that only
 # a slow target would catch is reported missed: check it by hand before writing a test.
-# Results: target/mutants/<group>/mutants.out/{caught,missed,timeout,unviable}.txt, and a
-# summary table at the end. Builds go to target/mutants-build, shared by every group and run,
-# so only the first run compiles the dependencies (~10 min on 2 cores).
+# Results: target/mutants/<group>/mutants.out/{caught,missed,timeout,unviable}.txt (or under
+# $MUTANTS_OUT), and a summary table at the end. Builds go to target/mutants-build (or
+# $MUTANTS_TARGET_DIR), shared by every group and run, so only the first run compiles the
+# dependencies (~10 min on 2 cores). cargo-mutants copies the tree when a group starts: edit
+# freely while it runs.
 # Settings (exclusions and why): .cargo/mutants.toml.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -22,7 +24,8 @@ if ! command -v cargo-mutants >/dev/null 2>&1; then
 fi
 bash scripts/setup.sh >/dev/null  # the render tests need lavapipe
 export NODEVICE_SELECT=1
-export CARGO_TARGET_DIR="$root/target/mutants-build"
+export CARGO_TARGET_DIR="${MUTANTS_TARGET_DIR:-$root/target/mutants-build}"
+results="${MUTANTS_OUT:-$root/target/mutants}"
 
 # group | files (cargo-mutants -f globs) | test targets
 groups=(
@@ -53,13 +56,18 @@ for g in "${groups[@]}"; do
   done
   shard=()
   [ -n "${MUTANTS_SHARD:-}" ] && shard=(--shard "$MUTANTS_SHARD")
+  # --cargo-arg reaches the build phase too (`cargo test --no-run`), so only these targets are
+  # built for each mutant; arguments after `--` would reach the test phase alone.
+  targets=()
+  for t in $tests; do
+    case "$t" in --lib) targets+=(--cargo-arg=--lib) ;; --test) ;; *) targets+=(--cargo-arg=--test="$t") ;; esac
+  done
   echo "mutants: group $name: ${fargs[*]} (tests: $tests)"
-  out="target/mutants/$name"
+  out="$results/$name"
   mkdir -p "$out"
   # Exit 2 = some mutants missed, 3 = some timed out: reported below, not a failure of the run.
-  # shellcheck disable=SC2086
   cargo mutants --no-shuffle "${fargs[@]}" "${shard[@]}" -o "$out" --timeout-multiplier 3 \
-    -- $tests || { rc=$?; [ $rc -eq 2 ] || [ $rc -eq 3 ] || exit $rc; }
+    "${targets[@]}" || { rc=$?; [ $rc -eq 2 ] || [ $rc -eq 3 ] || exit $rc; }
   ran+=("$name")
 done
 
@@ -67,8 +75,8 @@ echo
 echo "| group | caught | missed | timeout | unviable |"
 echo "|---|---:|---:|---:|---:|"
 for name in "${ran[@]}"; do
-  d="target/mutants/$name/mutants.out"
+  d="$results/$name/mutants.out"
   n() { [ -f "$d/$1.txt" ] && grep -c . "$d/$1.txt" || echo 0; }
   echo "| $name | $(n caught) | $(n missed) | $(n timeout) | $(n unviable) |"
 done
-echo "missed mutants: target/mutants/<group>/mutants.out/missed.txt"
+echo "missed mutants: $results/<group>/mutants.out/missed.txt"
