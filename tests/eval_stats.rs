@@ -257,3 +257,31 @@ fn bootstrap_ci_bounds_are_the_alpha_and_one_minus_alpha_quantiles_of_the_resamp
         assert!(ci.high != q(level), "level {level}");
     }
 }
+
+#[test]
+fn variance_and_correlation_do_not_cancel_under_a_large_common_offset() {
+    // Both are computed from deviations about the mean (two passes), so a large common offset
+    // changes nothing. The one-pass forms (sum x^2 - n m^2, or (x + m)(x - m) per term) are equal
+    // in exact arithmetic but lose every digit here. The values are chosen so that the mean and
+    // the deviations are exact in f64.
+    let base = [0.25, 1.5, 2.75, 4.0];
+    let other = [1.125, 0.375, 3.0, 2.5];
+    let shifted: Vec<f64> = base.iter().map(|x| 1e15 + x).collect();
+    let shifted_other: Vec<f64> = other.iter().map(|x| 1e15 + x).collect();
+    assert_eq!(
+        sample_variance(&shifted).unwrap(),
+        sample_variance(&base).unwrap()
+    );
+    let r = pearson(&base, &other).unwrap();
+    assert_abs_diff_eq!(pearson(&shifted, &other).unwrap(), r, epsilon = 1e-12);
+    assert_abs_diff_eq!(pearson(&base, &shifted_other).unwrap(), r, epsilon = 1e-12);
+    assert_abs_diff_eq!(pearson(&shifted, &shifted_other).unwrap(), r, epsilon = 1e-12);
+}
+
+#[test]
+fn pearson_of_two_pairs_is_plus_or_minus_one() {
+    // Two distinct points always lie on a line: the smallest sample with a defined correlation.
+    assert_eq!(pearson(&[1.0, 3.0], &[2.0, 5.0]), Some(1.0));
+    assert_eq!(pearson(&[1.0, 3.0], &[5.0, 2.0]), Some(-1.0));
+    assert_eq!(pearson(&[1.0, 3.0], &[2.0, 2.0]), None);
+}
