@@ -25,6 +25,8 @@ fi
 bash scripts/setup.sh >/dev/null  # the render tests need lavapipe
 export NODEVICE_SELECT=1
 export CARGO_TARGET_DIR="${MUTANTS_TARGET_DIR:-$root/target/mutants-build}"
+# No debug info: a mutant's build is mostly linking test binaries, and that halves it.
+export CARGO_PROFILE_DEV_DEBUG=0
 results="${MUTANTS_OUT:-$root/target/mutants}"
 
 # group | files (cargo-mutants -f globs) | test targets
