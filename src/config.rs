@@ -323,12 +323,15 @@ impl ReproduceConfig {
     }
 }
 
+/// The largest seed: outputs record the config as TOML, whose integers are signed 64-bit.
+pub const MAX_SEED: u64 = i64::MAX as u64;
+
 /// Every value of a run.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct Config {
     /// Master seed: every random stream is derived from it by name (see [`crate::seed`]).
-    /// 0 by default; `--seed` overrides it.
+    /// 0 by default; `--seed` overrides it. At most [`MAX_SEED`].
     pub seed: u64,
     /// Arm dimensions.
     pub arm: ArmGeometry,
@@ -415,6 +418,24 @@ impl Config {
                 message,
             })
         };
+        // Outputs record the config as TOML, whose integers are signed 64-bit; reproduce runs
+        // seeds seed .. seed + reproduce.seeds - 1.
+        let last = self
+            .seed
+            .checked_add(self.reproduce.seeds.saturating_sub(1) as u64);
+        if last.is_none_or(|s| s > MAX_SEED) {
+            return Err(ConfigError::Invalid {
+                path: origin.to_string(),
+                section: "(top level)",
+                message: format!(
+                    "seed = {}: expected an integer in [0, {MAX_SEED}] such that the last of the \
+                     reproduce.seeds = {} seeds, seed + {}, is too",
+                    self.seed,
+                    self.reproduce.seeds,
+                    self.reproduce.seeds.saturating_sub(1)
+                ),
+            });
+        }
         wrap("arm", self.arm.validate())?;
         wrap("sim", self.sim.validate())?;
         wrap("task", self.task.validate())?;

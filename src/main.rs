@@ -6,7 +6,7 @@ fn main() -> ExitCode {
     match sfa_icac::cli::run() {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", sfa_icac::cli::error_report(&e));
             ExitCode::FAILURE
         }
     }

@@ -67,3 +67,36 @@ pub fn file_hash(path: &Path) -> anyhow::Result<String> {
     let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
     Ok(crate::config::hash_bytes(&bytes))
 }
+
+/// Whether `a` and `b` name the same file (either may not exist yet): their folders resolved
+/// (symbolic links, `..`) and their file names compared.
+pub fn same_file(a: &Path, b: &Path) -> bool {
+    fn resolved(p: &Path) -> Option<PathBuf> {
+        if let Ok(c) = p.canonicalize() {
+            return Some(c);
+        }
+        let dir = match p.parent() {
+            Some(d) if !d.as_os_str().is_empty() => d,
+            _ => Path::new("."),
+        };
+        Some(dir.canonicalize().ok()?.join(p.file_name()?))
+    }
+    match (resolved(a), resolved(b)) {
+        (Some(x), Some(y)) => x == y,
+        _ => a == b,
+    }
+}
+
+/// An error when an output would overwrite one of the inputs (`what` names the pair).
+pub fn ensure_not_input(output: &Path, inputs: &[(&str, &Path)]) -> anyhow::Result<()> {
+    for (what, input) in inputs {
+        if same_file(output, input) {
+            anyhow::bail!(
+                "the output {} is the {what} input: choose another output path (it would be \
+                 overwritten)",
+                output.display()
+            );
+        }
+    }
+    Ok(())
+}

@@ -429,6 +429,12 @@ pub fn train_agent(
     let needs_obs = learner && opts.observation == Observation::Sfa;
     let state_dim = if oracle { 3 } else { cfg.sfa.output_dim() };
     let obs_dim = state_dim + 3;
+    // The log and its checkpoint must not overwrite the model they are made from.
+    if let Some(model) = &opts.sfa_model {
+        for o in [opts.out.clone(), checkpoint_path(&opts.out)] {
+            crate::provenance::ensure_not_input(&o, &[("--sfa", model)])?;
+        }
+    }
     // Observation pipeline (not for the random agent).
     let (observer, sfa_hash) = if needs_obs {
         let Some(model) = &opts.sfa_model else {

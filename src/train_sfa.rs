@@ -122,6 +122,11 @@ pub fn train_sfa(
     command: &str,
 ) -> anyhow::Result<TrainSfaOutput> {
     let start = Instant::now();
+    let mut inputs = vec![("--frames", frames)];
+    inputs.extend(heldout.map(|h| ("--heldout", h)));
+    for o in [out.to_path_buf(), report_path(out)] {
+        crate::provenance::ensure_not_input(&o, &inputs)?;
+    }
     let train_log = load_frames(frames, cfg, "training")?;
     let held_log = heldout
         .map(|p| load_frames(p, cfg, "held-out"))

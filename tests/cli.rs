@@ -253,3 +253,178 @@ fn set_overrides_a_config_value_and_the_log_records_it() {
     );
     assert_no_outputs(&bad_dir);
 }
+
+#[test]
+fn seeds_beyond_the_toml_range_are_a_clear_error() {
+    // Outputs record the config as TOML (signed 64-bit integers): 2^63 used to panic.
+    let dir = tempfile::tempdir().unwrap();
+    let o = bin()
+        .args([
+            "collect",
+            "--config",
+            &smoke(),
+            "--seed",
+            "9223372036854775808",
+            "--out",
+        ])
+        .arg(dir.path().join("f.mcap"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains("9223372036854775808") && e.contains("9223372036854775807"),
+        "{e}"
+    );
+    // The largest seed is accepted by a single run, but reproduce's later seeds would overflow.
+    let o = bin()
+        .args([
+            "plan",
+            "--config",
+            &smoke(),
+            "--seed",
+            "9223372036854775807",
+            "--set",
+            "reproduce.seeds=3",
+            "--out",
+        ])
+        .arg(dir.path().join("r"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains("seed = 9223372036854775807") && e.contains("reproduce.seeds"),
+        "{e}"
+    );
+    assert!(!e.contains("panicked"), "{e}");
+    assert_no_outputs(dir.path());
+}
+
+#[test]
+fn sizes_that_allocate_have_an_upper_bound() {
+    // Each used to abort when the allocation failed (exit 134); now the error names the key,
+    // the value and the limit, before anything is allocated.
+    let dir = tempfile::tempdir().unwrap();
+    for (set, key) in [
+        ("agent.cacla.hidden=100000000", "cacla.hidden = 100000000"),
+        (
+            "agent.cacla.batch_size=1000000000",
+            "cacla.batch_size = 1000000000",
+        ),
+        (
+            "agent.cacla.replay_capacity=100000000000",
+            "cacla.replay_capacity",
+        ),
+        (
+            "agent.icac.predictor_hidden=100000000",
+            "icac.predictor_hidden",
+        ),
+        ("agent.icac.error_window=100000000000", "icac.error_window"),
+        ("agent.itm.max_nodes=100000000000", "itm.max_nodes"),
+    ] {
+        let o = bin()
+            .args([
+                "train-agent",
+                "--config",
+                &smoke(),
+                "--agent",
+                "icac",
+                "--reward",
+                "sparse",
+            ])
+            .args(["--observation", "joints", "--set", set, "--out"])
+            .arg(dir.path().join("a.mcap"))
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(1), "{set}: {}", stderr(&o));
+        let e = stderr(&o);
+        assert!(
+            e.contains(key) && e.contains("expected an integer in [1")
+                || e.contains(key) && e.contains("expected an integer in [2"),
+            "{set}: {e}"
+        );
+    }
+    assert_no_outputs(dir.path());
+}
+
+#[test]
+fn an_output_that_is_an_input_is_refused_and_the_input_kept() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join("sfa.model");
+    std::fs::write(&model, b"not really a model").unwrap();
+    // train-agent --out = --sfa (also through another spelling of the same path)
+    let same = dir.path().join(".").join("sfa.model");
+    let o = bin()
+        .args([
+            "train-agent",
+            "--config",
+            &smoke(),
+            "--agent",
+            "icac",
+            "--reward",
+            "sparse",
+            "--sfa",
+        ])
+        .arg(&model)
+        .arg("--out")
+        .arg(&same)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("is the --sfa input"), "{}", stderr(&o));
+    assert_eq!(std::fs::read(&model).unwrap(), b"not really a model");
+    // train-sfa --out = --frames
+    let frames = dir.path().join("frames.mcap");
+    std::fs::write(&frames, b"frames").unwrap();
+    let o = bin()
+        .args(["train-sfa", "--config", &smoke(), "--frames"])
+        .arg(&frames)
+        .arg("--out")
+        .arg(&frames)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("is the --frames input"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(std::fs::read(&frames).unwrap(), b"frames");
+}
+
+#[test]
+fn eval_without_usable_logs_fails_and_names_each_file() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("junk.mcap"), b"not an mcap file").unwrap();
+    let o = bin()
+        .args(["eval", "--runs"])
+        .arg(dir.path())
+        .arg("--out")
+        .arg(dir.path().join("report"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains("no usable agent logs") && e.contains("junk.mcap: "),
+        "{e}"
+    );
+    assert!(!dir.path().join("report").exists());
+}
+
+#[test]
+fn an_os_error_is_reported_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = bin()
+        .args(["train-sfa", "--config", &smoke(), "--frames"])
+        .arg(dir.path().join("missing.mcap"))
+        .arg("--out")
+        .arg(dir.path().join("sfa.model"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert!(e.contains("missing.mcap"), "{e}");
+    assert_eq!(e.matches("os error 2").count(), 1, "{e}");
+}

@@ -588,15 +588,37 @@ fn pngs_without_font_still_written_and_svgs_keep_text() {
 }
 
 #[test]
-fn empty_directory_gives_empty_table_and_plots() {
+fn a_folder_without_usable_logs_is_an_error_that_says_why() {
     let tmp = tempfile::tempdir().unwrap();
     let runs = tmp.path().join("runs");
     std::fs::create_dir_all(&runs).unwrap();
-    let sum = eval::run_eval(&runs, &tmp.path().join("out"), &fast_opts()).unwrap();
-    assert!(sum.left_out.is_empty());
-    assert!(sum.table.cells.iter().all(|c| c.mean.is_none()));
-    assert!(sum.table.welch.iter().all(|w| w.test.is_none()));
-    assert!(tmp.path().join("out/fig2_dense_return.png").is_file());
+    // Empty: an error, not an empty Table 1, and nothing written.
+    let e = eval::run_eval(&runs, &tmp.path().join("out"), &fast_opts()).unwrap_err();
+    assert!(matches!(e, eval::EvalError::NoRuns { .. }), "{e}");
+    let msg = e.to_string();
+    assert!(
+        msg.contains("no usable agent logs") && msg.contains("no .mcap files"),
+        "{msg}"
+    );
+    assert!(!tmp.path().join("out").exists());
+    // Only unusable logs (a frames file, an unfinished run): each is named with its reason.
+    write_log(
+        &runs.join("frames.mcap"),
+        &good("frames", Agent::Random, Reward::Dense, 0),
+        |_| (0.0, 1),
+    );
+    let unfinished = LogSpec {
+        complete: false,
+        ..good("agent", Agent::Icac, Reward::Sparse, 1)
+    };
+    write_log(&runs.join("icac.mcap"), &unfinished, |_| (1.0, 10));
+    let e = eval::run_eval(&runs, &tmp.path().join("out"), &fast_opts()).unwrap_err();
+    let msg = e.to_string();
+    assert!(
+        msg.contains("frames.mcap: ") && msg.contains("icac.mcap: "),
+        "{msg}"
+    );
+    assert!(!tmp.path().join("out").exists());
     assert!(eval::run_eval(
         &tmp.path().join("missing"),
         &tmp.path().join("o"),

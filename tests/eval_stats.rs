@@ -275,7 +275,11 @@ fn variance_and_correlation_do_not_cancel_under_a_large_common_offset() {
     let r = pearson(&base, &other).unwrap();
     assert_abs_diff_eq!(pearson(&shifted, &other).unwrap(), r, epsilon = 1e-12);
     assert_abs_diff_eq!(pearson(&base, &shifted_other).unwrap(), r, epsilon = 1e-12);
-    assert_abs_diff_eq!(pearson(&shifted, &shifted_other).unwrap(), r, epsilon = 1e-12);
+    assert_abs_diff_eq!(
+        pearson(&shifted, &shifted_other).unwrap(),
+        r,
+        epsilon = 1e-12
+    );
 }
 
 #[test]

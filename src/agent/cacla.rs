@@ -88,6 +88,15 @@ impl Default for CaclaConfig {
     }
 }
 
+/// Largest hidden layer of an actor, critic or forward model: sizes are checked before anything
+/// is allocated, so a mistyped value is an error, not an allocation failure (the paper uses 20).
+pub const MAX_HIDDEN: usize = 4096;
+/// Largest replay buffer: 10M transitions, ~1.7 GB at the paper's observation size (it uses 1M).
+pub const MAX_REPLAY_CAPACITY: usize = 10_000_000;
+/// Largest critic minibatch (the paper's is 1,000); the batch workspace grows with
+/// `batch_size x hidden`.
+pub const MAX_BATCH_SIZE: usize = 100_000;
+
 /// `name = value: expected ...` unless `ok`.
 pub(crate) fn require(
     ok: bool,
@@ -105,7 +114,12 @@ pub(crate) fn require(
 impl CaclaConfig {
     /// Checks every field; the message names the field, its value and the accepted range.
     pub fn validate(&self) -> Result<(), String> {
-        require(self.hidden >= 1, "hidden", self.hidden, "an integer >= 1")?;
+        require(
+            (1..=MAX_HIDDEN).contains(&self.hidden),
+            "hidden",
+            self.hidden,
+            &format!("an integer in [1, {MAX_HIDDEN}]"),
+        )?;
         let lr = |v: f32| v.is_finite() && v > 0.0;
         require(lr(self.lr_actor), "lr_actor", self.lr_actor, "a number > 0")?;
         require(
@@ -127,16 +141,16 @@ impl CaclaConfig {
             "a number > 0",
         )?;
         require(
-            self.replay_capacity >= 1,
+            (1..=MAX_REPLAY_CAPACITY).contains(&self.replay_capacity),
             "replay_capacity",
             self.replay_capacity,
-            "an integer >= 1",
+            &format!("an integer in [1, {MAX_REPLAY_CAPACITY}]"),
         )?;
         require(
-            self.batch_size >= 1,
+            (1..=MAX_BATCH_SIZE).contains(&self.batch_size),
             "batch_size",
             self.batch_size,
-            "an integer >= 1",
+            &format!("an integer in [1, {MAX_BATCH_SIZE}]"),
         )?;
         require(
             self.action_bound.is_finite() && self.action_bound > 0.0,

@@ -31,7 +31,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::cacla::{require, Cacla, CaclaConfig};
+use super::cacla::{require, Cacla, CaclaConfig, MAX_HIDDEN};
 use super::checkpoint::f32_blob;
 use super::itm::{Itm, ItmConfig, NodeId};
 use super::mlp::{Mlp, Workspace};
@@ -127,6 +127,9 @@ impl Default for IcacConfig {
     }
 }
 
+/// Longest error or average window of a node's learning progress (each node keeps both).
+pub const MAX_WINDOW: usize = 100_000;
+
 impl IcacConfig {
     /// Checks every field; the message names the field, its value and the accepted range.
     pub fn validate(&self) -> Result<(), String> {
@@ -140,22 +143,22 @@ impl IcacConfig {
             "a number in [0, 1]",
         )?;
         require(
-            self.error_window >= 1,
+            (1..=MAX_WINDOW).contains(&self.error_window),
             "error_window",
             self.error_window,
-            "an integer >= 1",
+            &format!("an integer in [1, {MAX_WINDOW}]"),
         )?;
         require(
-            self.average_window >= 2,
+            (2..=MAX_WINDOW).contains(&self.average_window),
             "average_window",
             self.average_window,
-            "an integer >= 2",
+            &format!("an integer in [2, {MAX_WINDOW}]"),
         )?;
         require(
-            self.predictor_hidden >= 1,
+            (1..=MAX_HIDDEN).contains(&self.predictor_hidden),
             "predictor_hidden",
             self.predictor_hidden,
-            "an integer >= 1",
+            &format!("an integer in [1, {MAX_HIDDEN}]"),
         )?;
         require(
             self.predictor_lr.is_finite() && self.predictor_lr > 0.0,

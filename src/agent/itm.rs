@@ -65,6 +65,9 @@ impl Default for ItmConfig {
     }
 }
 
+/// Most ITM nodes (each holds a forward model in ICAC); the default is 10,000.
+pub const MAX_NODES: usize = 1_000_000;
+
 impl ItmConfig {
     /// Checks every field; the message names the field, its value and the accepted range.
     pub fn validate(&self) -> Result<(), String> {
@@ -81,10 +84,10 @@ impl ItmConfig {
             "a number in [0, 1]",
         )?;
         require(
-            self.max_nodes >= 2,
+            (2..=MAX_NODES).contains(&self.max_nodes),
             "max_nodes",
             self.max_nodes,
-            "an integer >= 2",
+            &format!("an integer in [2, {MAX_NODES}]"),
         )
     }
 }

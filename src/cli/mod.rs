@@ -31,7 +31,7 @@ pub struct ConfigArgs {
     #[arg(long, short)]
     config: Option<PathBuf>,
     /// Master seed; overrides the config's `seed`. Every random stream derives from it.
-    #[arg(long)]
+    #[arg(long, value_parser = clap::value_parser!(u64).range(..=crate::config::MAX_SEED))]
     seed: Option<u64>,
     /// Override one config value, KEY=VALUE with KEY a dotted path (repeatable), e.g.
     /// `--set agent.cacla.sigma=0.5 --set agent.icac.w_lp=0`. Applied after --config; outputs
@@ -55,6 +55,7 @@ impl ConfigArgs {
         };
         if let Some(seed) = self.seed {
             cfg.seed = seed;
+            cfg.validate(&self.origin())?;
         }
         Ok(cfg)
     }
@@ -131,6 +132,21 @@ pub fn run() -> anyhow::Result<ExitCode> {
         Command::Reproduce(args) => reproduce::run_reproduce(args),
         Command::Plan(args) => reproduce::run_plan(args),
     }
+}
+
+/// An error and its causes on one line, `outer: cause: cause`, leaving out a cause whose text
+/// the line already ends with (our error types name their source in their own message, and
+/// anyhow's `{:#}` would repeat it: "... (os error 2): No such file or directory (os error 2)").
+pub fn error_report(e: &anyhow::Error) -> String {
+    let mut line = e.to_string();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !line.ends_with(&c) {
+            line.push_str(": ");
+            line.push_str(&c);
+        }
+    }
+    line
 }
 
 /// A progress bar on stderr (hidden when stderr is not a terminal).

@@ -24,7 +24,7 @@ pub struct ExperimentConfigArgs {
     #[arg(long, short)]
     config: Option<PathBuf>,
     /// Master seed; overrides the config's `seed`. Every random stream derives from it.
-    #[arg(long)]
+    #[arg(long, value_parser = clap::value_parser!(u64).range(..=crate::config::MAX_SEED))]
     seed: Option<u64>,
     /// Override one config value, KEY=VALUE with KEY a dotted path (repeatable), e.g.
     /// `--set agent.cacla.sigma=0.5`. Applied after --config; the folder's config.toml holds

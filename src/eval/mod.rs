@@ -63,6 +63,26 @@ pub enum EvalError {
     /// Options out of range.
     #[error("invalid eval option: {0}")]
     Options(String),
+    /// Nothing to evaluate: no agent log under the folder could be used.
+    #[error("no usable agent logs under {}{}", path.display(), list_left_out(left_out))]
+    NoRuns {
+        /// The folder searched.
+        path: PathBuf,
+        /// Each file found and why it was left out.
+        left_out: Vec<load::LeftOut>,
+    },
+}
+
+/// ` (no .mcap files)` or `; left out:` and one line per file with its reason.
+fn list_left_out(left_out: &[load::LeftOut]) -> String {
+    if left_out.is_empty() {
+        return " (no .mcap files there)".into();
+    }
+    let mut s = String::from("; left out:");
+    for l in left_out {
+        s.push_str(&format!("\n  {}: {}", l.path.display(), l.reason));
+    }
+    s
 }
 
 /// Options of [`run_eval`].
@@ -188,6 +208,12 @@ pub fn run_eval(
         )));
     }
     let loaded = load::load_runs(runs_dir)?;
+    if loaded.runs.is_empty() {
+        return Err(EvalError::NoRuns {
+            path: runs_dir.to_path_buf(),
+            left_out: loaded.left_out,
+        });
+    }
     std::fs::create_dir_all(out_dir).map_err(|source| EvalError::Write {
         path: out_dir.to_path_buf(),
         source,
