@@ -289,3 +289,16 @@ fn pearson_of_two_pairs_is_plus_or_minus_one() {
     assert_eq!(pearson(&[1.0, 3.0], &[5.0, 2.0]), Some(-1.0));
     assert_eq!(pearson(&[1.0, 3.0], &[2.0, 2.0]), None);
 }
+
+#[test]
+fn quantile_interpolates_between_the_two_neighbouring_order_statistics() {
+    // Type 7 (numpy's "linear"): h = (n - 1) q, x[floor h] + (h - floor h)(x[ceil h] - x[floor h]).
+    let x = [1.0, 2.0, 4.0, 8.0, 16.0];
+    // h = 2.4: between x[2] = 4 and x[3] = 8 -> 5.6 (numpy.quantile(x, 0.6) = 5.6)
+    assert_abs_diff_eq!(quantile_sorted(&x, 0.6).unwrap(), 5.6, epsilon = 1e-12);
+    // h = 3.8: between 8 and 16 -> 14.4
+    assert_abs_diff_eq!(quantile_sorted(&x, 0.95).unwrap(), 14.4, epsilon = 1e-12);
+    assert_eq!(quantile_sorted(&x, 0.0), Some(1.0));
+    assert_eq!(quantile_sorted(&x, 1.0), Some(16.0));
+    assert_eq!(quantile_sorted(&x, 0.5), Some(4.0));
+}
