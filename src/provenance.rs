@@ -100,3 +100,20 @@ pub fn ensure_not_input(output: &Path, inputs: &[(&str, &Path)]) -> anyhow::Resu
     }
     Ok(())
 }
+
+/// An error unless a file can be created in `dir` (checked before long work, so that a
+/// read-only or missing folder fails at once rather than after the training).
+pub fn check_writable(dir: &Path) -> anyhow::Result<()> {
+    let probe = dir.join(format!(".sfa-icac-write-check-{}", std::process::id()));
+    match std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&probe)
+    {
+        Ok(_) => {
+            let _ = std::fs::remove_file(&probe);
+            Ok(())
+        }
+        Err(e) => anyhow::bail!("cannot write to the output folder {}: {e}", dir.display()),
+    }
+}

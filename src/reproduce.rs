@@ -631,7 +631,17 @@ pub fn reproduce(
                 Some(&layout.heldout()),
                 &layout.model(),
                 &opts.command,
-            )?;
+                interrupt,
+            );
+            if let Err(e) = &o {
+                if matches!(e.downcast_ref(), Some(crate::sfa::SfaError::Interrupted)) {
+                    pb.abandon_with_message("interrupted");
+                    say("train-sfa: interrupted (nothing written; it starts over on a rerun)");
+                    summary.complete = false;
+                    return Ok(summary);
+                }
+            }
+            let o = o?;
             pb.set_position(1);
             pb.finish_with_message("done");
             record(

@@ -12,6 +12,7 @@ use anyhow::{bail, Context};
 use nalgebra::DMatrix;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 /// The names of the readout targets, in column order.
@@ -120,6 +121,7 @@ pub fn train_sfa(
     heldout: Option<&Path>,
     out: &Path,
     command: &str,
+    interrupt: &AtomicBool,
 ) -> anyhow::Result<TrainSfaOutput> {
     let start = Instant::now();
     let mut inputs = vec![("--frames", frames)];
@@ -131,9 +133,13 @@ pub fn train_sfa(
     let held_log = heldout
         .map(|p| load_frames(p, cfg, "held-out"))
         .transpose()?;
-    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    }
+    // Before the training, not after it: the output folder must take a file.
+    let dir = match out.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    crate::provenance::check_writable(dir)?;
     let lengths = train_log.sequence_lengths();
     let input = Frames {
         width: train_log.width,
@@ -141,11 +147,12 @@ pub fn train_sfa(
         pixels: &train_log.pixels,
         sequence_lengths: &lengths,
     };
-    let (net, training) = sfa::train(
+    let (net, training) = sfa::train_interruptible(
         &cfg.sfa,
         &input,
         crate::seed::derive(cfg.seed, "sfa/noise"),
         true,
+        interrupt,
     )?;
     let dim = net.output_dim();
     let train_feat = features(&net, &train_log)?;

@@ -428,3 +428,62 @@ fn an_os_error_is_reported_once() {
     assert!(e.contains("missing.mcap"), "{e}");
     assert_eq!(e.matches("os error 2").count(), 1, "{e}");
 }
+
+/// Frames of the smoke config's walk in `dir` (train-sfa on them takes several seconds).
+fn smoke_frames(dir: &Path) -> std::path::PathBuf {
+    let frames = dir.join("frames.mcap");
+    common::run_ok(
+        bin()
+            .args(["collect", "--config", &smoke(), "--out"])
+            .arg(&frames),
+    );
+    frames
+}
+
+#[test]
+fn ctrl_c_stops_train_sfa_with_130_and_no_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let frames = smoke_frames(dir.path());
+    let model = dir.path().join("sfa.model");
+    let child = bin()
+        .args(["train-sfa", "--config", &smoke(), "--frames"])
+        .arg(&frames)
+        .arg("--out")
+        .arg(&model)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let ok = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(ok.success());
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(130), "{}", stderr(&o));
+    assert!(stderr(&o).contains("interrupted"), "{}", stderr(&o));
+    let left: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(left, ["frames.mcap"], "files besides the input");
+}
+
+#[test]
+fn train_sfa_checks_its_output_folder_before_training() {
+    let dir = tempfile::tempdir().unwrap();
+    let frames = smoke_frames(dir.path());
+    // /proc takes no new files, not even from root.
+    let o = bin()
+        .args(["train-sfa", "--config", &smoke(), "--frames"])
+        .arg(&frames)
+        .args(["--out", "/proc/sfa.model"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("cannot write to the output folder /proc"),
+        "{}",
+        stderr(&o)
+    );
+}

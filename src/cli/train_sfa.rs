@@ -22,13 +22,20 @@ pub struct TrainSfaArgs {
 
 pub fn run(args: TrainSfaArgs) -> anyhow::Result<ExitCode> {
     let cfg = args.config.load()?;
-    let o = crate::train_sfa::train_sfa(
+    let o = match crate::train_sfa::train_sfa(
         &cfg,
         &args.frames,
         args.heldout.as_deref(),
         &args.out,
         &crate::provenance::command_line(),
-    )?;
+        super::interrupted(),
+    ) {
+        Err(e) if matches!(e.downcast_ref(), Some(crate::sfa::SfaError::Interrupted)) => {
+            eprintln!("train-sfa: {e}; {} was not written", args.out.display());
+            return Ok(ExitCode::from(130));
+        }
+        r => r?,
+    };
     let r = &o.report;
     for l in &r.training.layers {
         println!(

@@ -25,7 +25,9 @@ pub mod node;
 pub mod synth;
 
 pub use config::{LayerConfig, LayerGeom, NoiseMode, SfaConfig};
-pub use network::{train, DroppedStats, LayerReport, SfaForward, SfaNetwork, TrainReport};
+pub use network::{
+    train, train_interruptible, DroppedStats, LayerReport, SfaForward, SfaNetwork, TrainReport,
+};
 
 /// A batch of training frames: `sum(sequence_lengths)` frames of `width x height` u8
 /// luminance pixels, row-major, back to back. Consecutive frames of one sequence are
@@ -45,6 +47,9 @@ pub struct Frames<'a> {
 /// Errors of the SFA module.
 #[derive(thiserror::Error, Debug)]
 pub enum SfaError {
+    /// Training was stopped (Ctrl-C, SIGTERM) between two chunks; nothing was returned.
+    #[error("interrupted: SFA training stopped before it finished (nothing was written)")]
+    Interrupted,
     /// The configuration failed [`SfaConfig::validate`].
     #[error("invalid SFA config: {0}")]
     Config(String),

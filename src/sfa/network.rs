@@ -2,6 +2,7 @@
 //! its streaming layer-by-layer training ([`train`], [`TrainReport`]) and the allocation-free
 //! forward pass ([`SfaForward`], [`SfaNetwork::forward_batch`]).
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -478,6 +479,8 @@ struct Trainer<'a> {
     seed: u64,
     /// `(layer, outputs of that layer for all frames)`.
     cache: Option<(usize, Vec<f32>)>,
+    /// Polled before every chunk: set, training stops with [`SfaError::Interrupted`].
+    interrupt: &'a AtomicBool,
 }
 
 enum Stage<'a> {
@@ -555,7 +558,7 @@ impl Trainer<'_> {
         out_dim: usize,
         params: SolveParams,
         pb: &ProgressBar,
-    ) -> Vec<(LinearSfa, SolveInfo)> {
+    ) -> Result<Vec<(LinearSfa, SolveInfo)>, SfaError> {
         let g = &s.geom[l];
         let dim = match stage {
             Stage::Input => g.in_dim,
@@ -580,6 +583,9 @@ impl Trainer<'_> {
         for group in &groups {
             let mut accs: Vec<Moments> = group.iter().map(|_| Moments::new(dim)).collect();
             for c in 0..nchunks {
+                if self.interrupt.load(Ordering::SeqCst) {
+                    return Err(SfaError::Interrupted);
+                }
                 let a = c * cf;
                 let b = (a + cf).min(self.n);
                 let b2 = (b + 1).min(self.n); // one extra frame for the last derivative pair
@@ -648,7 +654,7 @@ impl Trainer<'_> {
                 );
             }
         }
-        results
+        Ok(results)
     }
 
     fn groups_count(&self, g: &LayerGeom, dim: usize) -> usize {
@@ -672,6 +678,18 @@ pub fn train(
     frames: &Frames<'_>,
     seed: u64,
     progress: bool,
+) -> Result<(SfaNetwork, TrainReport), SfaError> {
+    train_interruptible(cfg, frames, seed, progress, &AtomicBool::new(false))
+}
+
+/// [`train`] that stops with [`SfaError::Interrupted`] before the next chunk once `interrupt`
+/// is set (Ctrl-C or SIGTERM in `train-sfa`).
+pub fn train_interruptible(
+    cfg: &SfaConfig,
+    frames: &Frames<'_>,
+    seed: u64,
+    progress: bool,
+    interrupt: &AtomicBool,
 ) -> Result<(SfaNetwork, TrainReport), SfaError> {
     let t_all = Instant::now();
     cfg.validate().map_err(SfaError::Config)?;
@@ -727,6 +745,7 @@ pub fn train(
         valid,
         seed,
         cache: None,
+        interrupt,
     };
     let mut layers: Vec<Vec<SfaNode>> = Vec::new();
     let mut reports = Vec::new();
@@ -758,7 +777,7 @@ pub fn train(
             min_variance: cfg.min_variance,
             noise_var: 0.0,
         };
-        let st1 = tr.pass(s, l, &Stage::Input, g.reduce_dim, p1, &pb);
+        let st1 = tr.pass(s, l, &Stage::Input, g.reduce_dim, p1, &pb)?;
         let (st1_w, st1_i): (Vec<_>, Vec<_>) = st1.into_iter().unzip();
         let p2 = SolveParams {
             noise_var: if cfg.noise_mode == NoiseMode::Expected {
@@ -768,7 +787,7 @@ pub fn train(
             },
             ..p1
         };
-        let st2 = tr.pass(s, l, &Stage::Expanded(&st1_w), g.out_dim, p2, &pb);
+        let st2 = tr.pass(s, l, &Stage::Expanded(&st1_w), g.out_dim, p2, &pb)?;
         let (st2_w, st2_i): (Vec<_>, Vec<_>) = st2.into_iter().unzip();
         let nodes: Vec<SfaNode> = st1_w
             .into_iter()
