@@ -302,3 +302,22 @@ fn quantile_interpolates_between_the_two_neighbouring_order_statistics() {
     assert_eq!(quantile_sorted(&x, 1.0), Some(16.0));
     assert_eq!(quantile_sorted(&x, 0.5), Some(4.0));
 }
+
+#[test]
+fn t_distribution_edges_are_nan_or_exact_never_a_panic() {
+    for (t, df) in [
+        (f64::NAN, 3.0),
+        (1.0, f64::NAN),
+        (1.0, 0.0),
+        (1.0, -2.0),
+        (0.0, -1.0),
+        (f64::INFINITY, -1.0),
+    ] {
+        assert!(student_t_two_sided_p(t, df).is_nan(), "p({t}, {df})");
+        assert!(student_t_cdf(t, df).is_nan(), "F({t}, {df})");
+    }
+    assert_eq!(student_t_two_sided_p(f64::INFINITY, 3.0), 0.0);
+    assert_eq!(student_t_two_sided_p(f64::NEG_INFINITY, 3.0), 0.0);
+    assert_eq!(student_t_two_sided_p(0.0, 3.0), 1.0);
+    assert_eq!(student_t_cdf(0.0, 7.0), 0.5);
+}

@@ -162,29 +162,16 @@ pub fn welch_t_test(a: &[f64], b: &[f64]) -> Option<WelchTest> {
 
 /// Two-sided p-value `P(|T| >= |t|)` for Student's t with `df` degrees of freedom:
 /// `I_{df/(df+t^2)}(df/2, 1/2)` (Abramowitz & Stegun 26.7.1 with 26.5.27).
+/// NaN for a NaN `t` or `df` or `df <= 0`; 0 for an infinite `t`.
 pub fn student_t_two_sided_p(t: f64, df: f64) -> f64 {
-    if t.is_nan() || df.is_nan() || df <= 0.0 {
-        return f64::NAN;
-    }
-    if t.is_infinite() {
-        return 0.0;
-    }
     incomplete_beta(df / (df + t * t), df / 2.0, 0.5).clamp(0.0, 1.0)
 }
 
 /// Student-t cumulative distribution function `F(t; df)`, for real `df > 0`:
 /// `F(t) = 1 - I_{df/(df+t^2)}(df/2, 1/2) / 2` for `t >= 0` and `F(-t) = 1 - F(t)`
 /// (Abramowitz & Stegun 26.7.1, 26.5.27).
+/// NaN for a NaN `t` or `df` or `df <= 0`; 1 and 0 at `t = +-inf`.
 pub fn student_t_cdf(t: f64, df: f64) -> f64 {
-    if t.is_nan() || df.is_nan() || df <= 0.0 {
-        return f64::NAN;
-    }
-    if t == f64::INFINITY {
-        return 1.0;
-    }
-    if t == f64::NEG_INFINITY {
-        return 0.0;
-    }
     let tail = 0.5 * incomplete_beta(df / (df + t * t), df / 2.0, 0.5);
     if t >= 0.0 {
         1.0 - tail
