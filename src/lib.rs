@@ -23,6 +23,7 @@ pub mod reproduce;
 pub mod seed;
 pub mod sfa;
 pub mod sim;
+pub mod store;
 pub mod task;
 pub mod train_agent;
 pub mod train_sfa;

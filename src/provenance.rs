@@ -1,5 +1,5 @@
 //! provenance: what every output records about how it was made (seed, config, crate version,
-//! git revision, command line), and the atomic write helpers (temporary name, then rename).
+//! git revision, command line), and the checks on output paths (atomic writes: [`crate::store`]).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -43,21 +43,6 @@ impl Provenance {
 /// The command line of this process, for the record.
 pub fn command_line() -> String {
     std::env::args().collect::<Vec<_>>().join(" ")
-}
-
-/// The temporary name an output is written under before it is renamed to `path`:
-/// a hidden sibling, so a reader globbing `*.mcap` never picks up a half-written file.
-pub fn temp_path(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    path.with_file_name(format!(".{name}.partial"))
-}
-
-/// Renames the finished temporary file onto its final name.
-pub fn commit(tmp: &Path, path: &Path) -> std::io::Result<()> {
-    std::fs::rename(tmp, path)
 }
 
 /// SHA-256 of a file's contents, hex, first 16 characters (what agent logs record as

@@ -467,16 +467,13 @@ impl ReproduceSummary {
     }
 }
 
-/// Writes `text` to `path` (temp name + rename) unless it already holds exactly that.
+/// Writes `text` to `path` atomically ([`crate::store`]) unless it already holds exactly that.
 fn write_if_changed(path: &Path, text: &str) -> anyhow::Result<()> {
     if std::fs::read_to_string(path).ok().as_deref() == Some(text) {
         return Ok(());
     }
-    let tmp = crate::provenance::temp_path(path);
-    std::fs::write(&tmp, text).with_context(|| format!("cannot write {}", tmp.display()))?;
-    crate::provenance::commit(&tmp, path)
-        .with_context(|| format!("cannot rename {} to {}", tmp.display(), path.display()))?;
-    Ok(())
+    crate::store::write(path, text.as_bytes())
+        .with_context(|| format!("cannot write {}", path.display()))
 }
 
 /// What the report is made from: every agent log's name, size and modification time.

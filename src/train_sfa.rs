@@ -6,7 +6,7 @@
 
 use crate::config::Config;
 use crate::log::{read_frames, FrameLog};
-use crate::provenance::{self, CRATE_VERSION, GIT_REVISION};
+use crate::provenance::{CRATE_VERSION, GIT_REVISION};
 use crate::sfa::{self, metrics, Frames, SfaNetwork, TrainReport};
 use anyhow::{bail, Context};
 use nalgebra::DMatrix;
@@ -219,10 +219,11 @@ pub fn train_sfa(
         seconds: start.elapsed().as_secs_f64(),
     };
     let report_path = report_path(out);
-    let tmp = provenance::temp_path(&report_path);
-    std::fs::write(&tmp, serde_json::to_string_pretty(&report)?)
-        .with_context(|| format!("cannot write {}", tmp.display()))?;
-    provenance::commit(&tmp, &report_path)?;
+    crate::store::write(
+        &report_path,
+        serde_json::to_string_pretty(&report)?.as_bytes(),
+    )
+    .with_context(|| format!("cannot write {}", report_path.display()))?;
     Ok(TrainSfaOutput {
         report,
         report_path,

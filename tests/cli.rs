@@ -143,9 +143,21 @@ fn interrupted_collect(signal: &str) {
         .spawn()
         .unwrap();
     // Wait until the run has written something, then interrupt it.
-    let tmp = dir.path().join(".f.mcap.partial");
+    let temp_file = || {
+        std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .find(|p| {
+                let n = p.file_name().unwrap().to_string_lossy();
+                n.starts_with(".f.mcap.") && n.ends_with(".partial")
+            })
+    };
     let t0 = std::time::Instant::now();
-    while std::fs::metadata(&tmp).map(|m| m.len()).unwrap_or(0) < 200_000 {
+    while temp_file()
+        .and_then(|t| std::fs::metadata(t).ok())
+        .map_or(0, |m| m.len())
+        < 200_000
+    {
         assert!(t0.elapsed().as_secs() < 120, "collect wrote nothing");
         std::thread::sleep(std::time::Duration::from_millis(50));
     }
@@ -165,7 +177,7 @@ fn interrupted_collect(signal: &str) {
     let frames: usize = meta["frames"].parse().unwrap();
     assert!(frames > 0 && frames < 2_000_000);
     assert_eq!(f.message_count("/camera/image") as usize, frames);
-    assert!(!tmp.exists());
+    assert!(temp_file().is_none());
 }
 
 #[test]
@@ -486,4 +498,23 @@ fn train_sfa_checks_its_output_folder_before_training() {
         "{}",
         stderr(&o)
     );
+}
+
+#[test]
+fn a_write_limit_is_a_clear_error_and_leaves_no_file() {
+    // A full disk, as a file-size limit (no root needed): collect used to leave its temporary
+    // file behind.
+    let dir = tempfile::tempdir().unwrap();
+    let o = Command::new("prlimit")
+        .arg("--fsize=300000")
+        .arg(env!("CARGO_BIN_EXE_sfa-icac"))
+        .args(["collect", "--config", &smoke(), "--steps", "20000", "--out"])
+        .arg(dir.path().join("f.mcap"))
+        .env("NODEVICE_SELECT", "1")
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(e.contains("f.mcap") && e.contains("File too large"), "{e}");
+    assert_no_outputs(dir.path());
 }

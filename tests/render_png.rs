@@ -52,11 +52,16 @@ fn rendered_frame_round_trips_through_png() {
 }
 
 #[test]
-fn write_png_to_missing_directory_names_the_path() {
+fn write_png_makes_a_missing_folder_and_an_impossible_one_names_the_path() {
     let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("no_such_dir").join("x.png");
-    let err = write_png(&path, 2, 2, &[0, 1, 2, 3])
+    let path = dir.path().join("new_dir").join("x.png");
+    write_png(&path, 2, 2, &[0, 1, 2, 3]).unwrap();
+    assert_eq!(read_png(&path).1, [0, 1, 2, 3]);
+    // A folder that cannot exist (a file is in the way): the error names the path.
+    let blocker = dir.path().join("a_file");
+    std::fs::write(&blocker, b"").unwrap();
+    let err = write_png(&blocker.join("x.png"), 2, 2, &[0, 1, 2, 3])
         .unwrap_err()
         .to_string();
-    assert!(err.contains("no_such_dir"), "{err}");
+    assert!(err.contains("a_file"), "{err}");
 }

@@ -27,7 +27,6 @@
 
 use std::cell::RefCell;
 use std::fs;
-use std::io::Write;
 use std::path::Path;
 
 use serde::de::DeserializeOwned;
@@ -130,19 +129,10 @@ pub fn from_checkpoint_bytes<T: DeserializeOwned>(
     parsed.map_err(|e| corrupt(format!("cannot decode state: {e}")))
 }
 
-/// Writes `state` to `path` atomically (temporary file in the same directory, then rename).
+/// Writes `state` to `path` atomically ([`crate::store`]).
 pub fn save_checkpoint<T: Serialize>(path: impl AsRef<Path>, state: &T) -> Result<(), AgentError> {
-    let path = path.as_ref();
     let bytes = to_checkpoint_bytes(state)?;
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
-    let tmp = std::path::PathBuf::from(tmp);
-    {
-        let mut f = fs::File::create(&tmp)?;
-        f.write_all(&bytes)?;
-        f.sync_all()?;
-    }
-    fs::rename(&tmp, path)?;
+    crate::store::write(path.as_ref(), &bytes)?;
     Ok(())
 }
 

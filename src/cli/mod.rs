@@ -123,6 +123,13 @@ pub fn run() -> anyhow::Result<ExitCode> {
     }
     let cli = Cli::parse();
     install_interrupt_handler();
+    // A write past a file-size limit (prlimit --fsize, some quotas) raises SIGXFSZ, which kills
+    // the process before any cleanup; ignored, the write fails with EFBIG and the error path
+    // reports it and removes its temporary files.
+    // SAFETY: setting a signal's disposition to SIG_IGN has no preconditions.
+    unsafe {
+        libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+    }
     match cli.command {
         Command::Collect(args) => collect::run(args),
         Command::Render(args) => render::run(args),

@@ -23,7 +23,6 @@ pub use load::{Agent, LeftOut, Reward, Run};
 pub use plot::FontSource;
 pub use table::{Period, Quantity, Table1};
 
-use crate::provenance;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -171,7 +170,7 @@ fn reward_color(r: Reward) -> (u8, u8, u8) {
     }
 }
 
-/// Writes `bytes` to `dir/name` under a temporary name, then renames it.
+/// Writes `bytes` to `dir/name` atomically ([`crate::store`]).
 fn write_output(
     dir: &Path,
     name: &str,
@@ -179,13 +178,10 @@ fn write_output(
     files: &mut Vec<PathBuf>,
 ) -> Result<(), EvalError> {
     let path = dir.join(name);
-    let tmp = provenance::temp_path(&path);
-    let werr = |source| EvalError::Write {
+    crate::store::write(&path, bytes).map_err(|source| EvalError::Write {
         path: path.clone(),
         source,
-    };
-    std::fs::write(&tmp, bytes).map_err(werr)?;
-    provenance::commit(&tmp, &path).map_err(werr)?;
+    })?;
     files.push(path);
     Ok(())
 }

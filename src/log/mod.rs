@@ -8,11 +8,10 @@ pub mod messages;
 pub use messages::{ArmState, EpisodeRecord, RawImage, StepRecord, Timestamp};
 
 use crate::provenance::{self, Provenance};
+use crate::store::AtomicFile;
 use base64::Engine;
 use std::borrow::Cow;
 use std::collections::{BTreeMap, HashMap};
-use std::fs::File;
-use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 /// The name of the metadata record every output carries.
@@ -63,10 +62,10 @@ pub enum LogError {
     },
 }
 
-/// Writes one MCAP file under a temporary name and renames it when finished.
+/// Writes one MCAP file under a temporary name and renames it when finished
+/// ([`crate::store`]); dropped unfinished (an error), it removes its temporary file.
 pub struct LogWriter {
-    writer: mcap::Writer<BufWriter<File>>,
-    tmp: PathBuf,
+    writer: mcap::Writer<AtomicFile>,
     path: PathBuf,
     channels: HashMap<&'static str, u16>,
     sequence: u32,
@@ -78,20 +77,7 @@ pub struct LogWriter {
 impl LogWriter {
     /// Creates the parent directory if needed and opens the temporary file.
     pub fn create(path: &Path, provenance: Provenance) -> Result<Self, LogError> {
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).map_err(|source| LogError::Create {
-                path: path.to_path_buf(),
-                source,
-            })?;
-        }
-        if path.is_dir() {
-            return Err(LogError::Create {
-                path: path.to_path_buf(),
-                source: std::io::Error::other("it is a directory; expected a file name"),
-            });
-        }
-        let tmp = provenance::temp_path(path);
-        let file = File::create(&tmp).map_err(|source| LogError::Create {
+        let file = AtomicFile::create(path).map_err(|source| LogError::Create {
             path: path.to_path_buf(),
             source,
         })?;
@@ -99,14 +85,13 @@ impl LogWriter {
             .compression(Some(mcap::Compression::Zstd))
             .chunk_size(Some(1 << 20))
             .library(format!("sfa-icac {}", provenance::CRATE_VERSION))
-            .create(BufWriter::new(file))
+            .create(file)
             .map_err(|source| LogError::Write {
                 path: path.to_path_buf(),
                 source,
             })?;
         Ok(Self {
             writer,
-            tmp,
             path: path.to_path_buf(),
             channels: HashMap::new(),
             sequence: 0,
@@ -227,13 +212,10 @@ impl LogWriter {
             .map_err(|e| self.werr(e))?;
         self.writer.finish().map_err(|e| self.werr(e))?;
         let path = self.path.clone();
-        let tmp = self.tmp.clone();
-        drop(self.writer.into_inner());
-        provenance::commit(&tmp, &path).map_err(|source| LogError::Create {
-            path: path.clone(),
-            source,
-        })?;
-        Ok(std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0))
+        self.writer
+            .into_inner()
+            .commit()
+            .map_err(|source| LogError::Create { path, source })
     }
 }
 

@@ -1,14 +1,11 @@
 //! Writing mono8 frames as grayscale PNG files and nearest-neighbour upscaling for viewing.
 
-use std::fs::File;
-use std::io::BufWriter;
 use std::path::Path;
 
 use super::RenderError;
 
 /// Writes `mono8` (row-major, top row first, `width * height` bytes) as an 8-bit grayscale PNG.
-/// The file is written under a temporary name next to `path` and then renamed, so a reader never
-/// sees a half-written image.
+/// The file is written atomically ([`crate::store`]): a reader never sees a half-written image.
 pub fn write_png(path: &Path, width: u32, height: u32, mono8: &[u8]) -> Result<(), RenderError> {
     let expected = width as usize * height as usize;
     if mono8.len() != expected || width == 0 || height == 0 {
@@ -19,34 +16,23 @@ pub fn write_png(path: &Path, width: u32, height: u32, mono8: &[u8]) -> Result<(
             got: mono8.len(),
         });
     }
-    let mut tmp_name = path.file_name().unwrap_or_default().to_os_string();
-    tmp_name.push(format!(".tmp{}", std::process::id()));
-    let tmp = path.with_file_name(tmp_name);
     let io_err = |source| RenderError::Io {
-        path: tmp.clone(),
+        path: path.to_path_buf(),
         source,
     };
     let png_err = |source| RenderError::Png {
-        path: tmp.clone(),
+        path: path.to_path_buf(),
         source,
     };
-    let result = (|| {
-        let file = File::create(&tmp).map_err(io_err)?;
-        let mut enc = png::Encoder::new(BufWriter::new(file), width, height);
-        enc.set_color(png::ColorType::Grayscale);
-        enc.set_depth(png::BitDepth::Eight);
-        let mut writer = enc.write_header().map_err(png_err)?;
-        writer.write_image_data(mono8).map_err(png_err)?;
-        writer.finish().map_err(png_err)?;
-        std::fs::rename(&tmp, path).map_err(|source| RenderError::Io {
-            path: path.to_path_buf(),
-            source,
-        })
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
+    let mut file = crate::store::AtomicFile::create(path).map_err(io_err)?;
+    let mut enc = png::Encoder::new(&mut file, width, height);
+    enc.set_color(png::ColorType::Grayscale);
+    enc.set_depth(png::BitDepth::Eight);
+    let mut writer = enc.write_header().map_err(png_err)?;
+    writer.write_image_data(mono8).map_err(png_err)?;
+    writer.finish().map_err(png_err)?;
+    file.commit().map_err(io_err)?;
+    Ok(())
 }
 
 /// Enlarges a `w` x `h` mono8 image by an integer `factor` (each pixel becomes a

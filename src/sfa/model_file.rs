@@ -8,8 +8,7 @@
 //! distinct node, `stage1.w` (column-major), `stage1.b`, `stage2.w`, `stage2.b`.
 
 use std::fs;
-use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -51,8 +50,7 @@ fn put(buf: &mut Vec<u8>, v: &[f32]) {
 }
 
 impl SfaNetwork {
-    /// Writes the model to `path` atomically: to a temporary file in the same directory,
-    /// synced, then renamed over `path`. `metadata` (seed, git revision, data set, ...) is
+    /// Writes the model to `path` atomically ([`crate::store`]). `metadata` (seed, git revision, data set, ...) is
     /// stored verbatim and returned by [`SfaNetwork::load`].
     pub fn save(&self, path: &Path, metadata: &serde_json::Value) -> Result<(), SfaError> {
         let header = Header {
@@ -81,34 +79,10 @@ impl SfaNetwork {
         let sum = Sha256::digest(&buf);
         buf.extend_from_slice(&sum);
 
-        let io = |e| SfaError::FileIo {
+        crate::store::write(path, &buf).map_err(|e| SfaError::FileIo {
             path: path.to_path_buf(),
             source: e,
-        };
-        let dir = path
-            .parent()
-            .filter(|p| !p.as_os_str().is_empty())
-            .unwrap_or(Path::new("."));
-        let name = path.file_name().ok_or_else(|| SfaError::FileIo {
-            path: path.to_path_buf(),
-            source: std::io::Error::new(std::io::ErrorKind::InvalidInput, "no file name"),
-        })?;
-        let tmp: PathBuf = dir.join(format!(
-            ".{}.tmp-{}",
-            name.to_string_lossy(),
-            std::process::id()
-        ));
-        let res = (|| {
-            let mut f = fs::File::create(&tmp)?;
-            f.write_all(&buf)?;
-            f.sync_all()?;
-            fs::rename(&tmp, path)
-        })();
-        if let Err(e) = res {
-            let _ = fs::remove_file(&tmp);
-            return Err(io(e));
-        }
-        Ok(())
+        })
     }
 
     /// Reads and validates a model file: magic bytes, format version, sizes, SHA-256

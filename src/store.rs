@@ -1,0 +1,156 @@
+//! store: the one place that puts files on disk. An output is written to a hidden temporary
+//! file beside its final name, `.NAME.XXXXXX.partial` (XXXXXX random, so two writers never
+//! share one; made by the tempfile crate), flushed and synced, then renamed onto NAME and its
+//! folder synced. So a reader never sees a half-written file under a final name, and a renamed
+//! file survives a power cut. A temporary file that is not committed (an error, a panic, an
+//! early return) is removed when it is dropped; only a hard stop (SIGKILL, power loss) leaves
+//! one behind, and every reader skips hidden names.
+
+use std::fs::File;
+use std::io::{self, BufWriter, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+
+/// The folder `path` is in (`.` for a bare file name).
+fn folder(path: &Path) -> &Path {
+    match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    }
+}
+
+/// Syncs a folder, so that a rename inside it is durable.
+pub fn sync_dir(dir: &Path) -> io::Result<()> {
+    File::open(dir)?.sync_all()
+}
+
+/// A file being written under its temporary name (see the module docs).
+pub struct AtomicFile {
+    file: BufWriter<File>,
+    tmp: tempfile::TempPath,
+    path: PathBuf,
+}
+
+impl AtomicFile {
+    /// Creates `path`'s folder if needed and opens a temporary file beside `path`.
+    pub fn create(path: &Path) -> io::Result<Self> {
+        let name = path
+            .file_name()
+            .ok_or_else(|| io::Error::new(io::ErrorKind::InvalidInput, "expected a file name"))?;
+        if path.is_dir() {
+            return Err(io::Error::new(
+                io::ErrorKind::InvalidInput,
+                "it is a folder; expected a file name",
+            ));
+        }
+        let dir = folder(path);
+        std::fs::create_dir_all(dir)?;
+        let (file, tmp) = tempfile::Builder::new()
+            .prefix(&format!(".{}.", name.to_string_lossy()))
+            .suffix(".partial")
+            .tempfile_in(dir)?
+            .into_parts();
+        Ok(Self {
+            file: BufWriter::with_capacity(1 << 16, file),
+            tmp,
+            path: path.to_path_buf(),
+        })
+    }
+
+    /// The final name.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// The temporary name it is written under until [`AtomicFile::commit`].
+    pub fn temp_path(&self) -> &Path {
+        &self.tmp
+    }
+
+    /// Flushes and syncs the file, renames it onto its final name and syncs the folder.
+    /// Returns the file's size in bytes. On an error the temporary file is removed.
+    pub fn commit(self) -> io::Result<u64> {
+        let file = self.file.into_inner().map_err(|e| e.into_error())?;
+        file.sync_all()?;
+        let len = file.metadata()?.len();
+        drop(file);
+        self.tmp.persist(&self.path).map_err(|e| e.error)?;
+        sync_dir(folder(&self.path))?;
+        Ok(len)
+    }
+}
+
+impl Write for AtomicFile {
+    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+        self.file.write(buf)
+    }
+    fn write_all(&mut self, buf: &[u8]) -> io::Result<()> {
+        self.file.write_all(buf)
+    }
+    fn flush(&mut self) -> io::Result<()> {
+        self.file.flush()
+    }
+}
+
+impl Seek for AtomicFile {
+    fn seek(&mut self, pos: SeekFrom) -> io::Result<u64> {
+        self.file.seek(pos)
+    }
+}
+
+/// Writes `bytes` to `path` atomically (see the module docs).
+pub fn write(path: &Path, bytes: &[u8]) -> io::Result<()> {
+    let mut f = AtomicFile::create(path)?;
+    f.write_all(bytes)?;
+    f.commit().map(|_| ())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn names(dir: &Path) -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    }
+
+    #[test]
+    fn a_file_appears_under_its_name_only_when_committed() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("sub/out.bin");
+        let mut f = AtomicFile::create(&path).unwrap();
+        f.write_all(b"hello").unwrap();
+        let tmp = f.temp_path().to_path_buf();
+        let tmp_name = tmp.file_name().unwrap().to_string_lossy().into_owned();
+        assert!(tmp_name.starts_with(".out.bin.") && tmp_name.ends_with(".partial"));
+        assert!(!path.exists());
+        assert_eq!(f.commit().unwrap(), 5);
+        assert_eq!(std::fs::read(&path).unwrap(), b"hello");
+        assert_eq!(names(&dir.path().join("sub")), ["out.bin"]);
+        // Overwrites what was there.
+        write(&path, b"second").unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), b"second");
+        assert_eq!(names(&dir.path().join("sub")), ["out.bin"]);
+    }
+
+    #[test]
+    fn an_uncommitted_file_leaves_nothing_behind() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("out.bin");
+        std::fs::write(&path, b"old").unwrap();
+        {
+            let mut f = AtomicFile::create(&path).unwrap();
+            f.write_all(b"half").unwrap();
+            assert_eq!(names(dir.path()).len(), 2);
+        } // dropped: an error path
+        assert_eq!(names(dir.path()), ["out.bin"]);
+        assert_eq!(std::fs::read(&path).unwrap(), b"old");
+        // A folder where the file should go is an error, and leaves nothing.
+        std::fs::create_dir(dir.path().join("d")).unwrap();
+        assert!(AtomicFile::create(&dir.path().join("d")).is_err());
+        assert_eq!(names(dir.path()), ["d", "out.bin"]);
+    }
+}
