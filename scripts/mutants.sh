@@ -4,6 +4,7 @@
 #   bash scripts/mutants.sh                      # every group below
 #   bash scripts/mutants.sh src/agent/icac.rs    # only the groups holding these files
 #   MUTANTS_SHARD=1/4 bash scripts/mutants.sh    # one shard of each group (e.g. across machines)
+#   MUTANTS_ITERATE=1 bash scripts/mutants.sh ... # retest only what the last run did not catch
 #
 # Each group runs cargo-mutants on its files with the test targets that exercise them (not the
 # whole suite: the four slow end-to-end targets alone take ~90 s per mutant). A mutant that only
@@ -25,7 +26,7 @@ fi
 bash scripts/setup.sh >/dev/null  # the render tests need lavapipe
 export NODEVICE_SELECT=1
 export CARGO_TARGET_DIR="${MUTANTS_TARGET_DIR:-$root/target/mutants-build}"
-# No debug info: a mutant's build is mostly linking test binaries, and that halves it.
+# No debug info: less to compile and link for every mutant.
 export CARGO_PROFILE_DEV_DEBUG=0
 results="${MUTANTS_OUT:-$root/target/mutants}"
 
@@ -58,6 +59,7 @@ for g in "${groups[@]}"; do
   done
   shard=()
   [ -n "${MUTANTS_SHARD:-}" ] && shard=(--shard "$MUTANTS_SHARD")
+  [ -n "${MUTANTS_ITERATE:-}" ] && shard+=(--iterate)
   # --cargo-arg reaches the build phase too (`cargo test --no-run`), so only these targets are
   # built for each mutant; arguments after `--` would reach the test phase alone.
   targets=()
@@ -78,7 +80,7 @@ echo "| group | caught | missed | timeout | unviable |"
 echo "|---|---:|---:|---:|---:|"
 for name in "${ran[@]}"; do
   d="$results/$name/mutants.out"
-  n() { [ -f "$d/$1.txt" ] && grep -c . "$d/$1.txt" || echo 0; }
+  n() { [ -s "$d/$1.txt" ] && grep -c . "$d/$1.txt" || echo 0; }
   echo "| $name | $(n caught) | $(n missed) | $(n timeout) | $(n unviable) |"
 done
 echo "missed mutants: $results/<group>/mutants.out/missed.txt"
