@@ -9,6 +9,8 @@
 use std::fs::File;
 use std::io::{self, BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 
 /// The folder `path` is in (`.` for a bare file name).
 fn folder(path: &Path) -> &Path {
@@ -26,8 +28,11 @@ pub fn sync_dir(dir: &Path) -> io::Result<()> {
 /// A file being written under its temporary name (see the module docs).
 pub struct AtomicFile {
     file: BufWriter<File>,
-    tmp: tempfile::TempPath,
+    /// `None` once committed.
+    tmp: Option<tempfile::TempPath>,
     path: PathBuf,
+    /// Set: a dropped, uncommitted file stays on disk ([`AtomicFile::keep_if_dropped`]).
+    keep: Arc<AtomicBool>,
 }
 
 impl AtomicFile {
@@ -51,8 +56,9 @@ impl AtomicFile {
             .into_parts();
         Ok(Self {
             file: BufWriter::with_capacity(1 << 16, file),
-            tmp,
+            tmp: Some(tmp),
             path: path.to_path_buf(),
+            keep: Arc::new(AtomicBool::new(false)),
         })
     }
 
@@ -63,19 +69,45 @@ impl AtomicFile {
 
     /// The temporary name it is written under until [`AtomicFile::commit`].
     pub fn temp_path(&self) -> &Path {
-        &self.tmp
+        self.tmp.as_deref().expect("not committed")
+    }
+
+    /// A switch that, once set, keeps the temporary file on disk if this is dropped without a
+    /// commit: for a file that a checkpoint refers to (`train-agent` resumes from its durable
+    /// part after an error such as a full disk).
+    pub fn keep_if_dropped(&self) -> Arc<AtomicBool> {
+        self.keep.clone()
+    }
+
+    /// A second handle to the temporary file, for [`sync_handle`] while a writer owns this.
+    pub fn handle(&self) -> io::Result<File> {
+        self.file.get_ref().try_clone()
     }
 
     /// Flushes and syncs the file, renames it onto its final name and syncs the folder.
     /// Returns the file's size in bytes. On an error the temporary file is removed.
-    pub fn commit(self) -> io::Result<u64> {
-        let file = self.file.into_inner().map_err(|e| e.into_error())?;
+    pub fn commit(mut self) -> io::Result<u64> {
+        self.file.flush()?;
+        let file = self.file.get_ref();
         file.sync_all()?;
         let len = file.metadata()?.len();
-        drop(file);
-        self.tmp.persist(&self.path).map_err(|e| e.error)?;
+        let tmp = self.tmp.take().expect("committed once");
+        if let Err(e) = tmp.persist(&self.path) {
+            self.tmp = Some(e.path); // removed (or kept) on drop, as before
+            return Err(e.error);
+        }
         sync_dir(folder(&self.path))?;
         Ok(len)
+    }
+}
+
+impl Drop for AtomicFile {
+    fn drop(&mut self) {
+        if let Some(tmp) = self.tmp.take() {
+            if self.keep.load(Ordering::SeqCst) {
+                let _ = tmp.keep();
+            } // else the TempPath removes the file
+        }
     }
 }
 
@@ -95,6 +127,43 @@ impl Seek for AtomicFile {
     fn seek(&mut self, pos: SeekFrom) -> io::Result<u64> {
         self.file.seek(pos)
     }
+}
+
+/// Syncs what was written (and flushed) through `handle` ([`AtomicFile::handle`]) to disk, so
+/// it survives a hard stop. Returns how many bytes are durable.
+pub fn sync_handle(handle: &File) -> io::Result<u64> {
+    handle.sync_data()?;
+    Ok(handle.metadata()?.len())
+}
+
+/// The temporary files that writers of `path` left behind when they were stopped hard
+/// (`.NAME.XXXXXX.partial` beside it), sorted.
+pub fn leftover_temps(path: &Path) -> Vec<PathBuf> {
+    let Some(name) = path.file_name().map(|n| n.to_string_lossy().into_owned()) else {
+        return Vec::new();
+    };
+    let prefix = format!(".{name}.");
+    let Ok(dir) = std::fs::read_dir(folder(path)) else {
+        return Vec::new();
+    };
+    let mut v: Vec<PathBuf> = dir
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .filter(|p| {
+            p.file_name().is_some_and(|n| {
+                let n = n.to_string_lossy();
+                // `.NAME.` + random letters and digits + `.partial` (not another output's,
+                // such as `.NAME.ckpt.XXXXXX.partial`).
+                n.strip_prefix(&prefix)
+                    .and_then(|rest| rest.strip_suffix(".partial"))
+                    .is_some_and(|mid| {
+                        !mid.is_empty() && mid.chars().all(|c| c.is_ascii_alphanumeric())
+                    })
+            })
+        })
+        .collect();
+    v.sort();
+    v
 }
 
 /// Writes `bytes` to `path` atomically (see the module docs).
@@ -134,6 +203,35 @@ mod tests {
         write(&path, b"second").unwrap();
         assert_eq!(std::fs::read(&path).unwrap(), b"second");
         assert_eq!(names(&dir.path().join("sub")), ["out.bin"]);
+    }
+
+    #[test]
+    fn leftovers_are_the_temporary_files_of_that_output_only() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("run.mcap");
+        for n in [
+            ".run.mcap.Ab12Cd.partial",
+            ".run.mcap.ckpt.Xy34Zw.partial",
+            ".run.mcap.partial",
+            "run.mcap",
+            ".other.mcap.Ab12Cd.partial",
+        ] {
+            std::fs::write(dir.path().join(n), b"").unwrap();
+        }
+        assert_eq!(
+            leftover_temps(&out),
+            [dir.path().join(".run.mcap.Ab12Cd.partial")]
+        );
+        assert_eq!(
+            leftover_temps(&dir.path().join("run.mcap.ckpt")),
+            [dir.path().join(".run.mcap.ckpt.Xy34Zw.partial")]
+        );
+        // A writer's own temporary file is one of them while it is open.
+        let f = AtomicFile::create(&dir.path().join("new.bin")).unwrap();
+        assert_eq!(
+            leftover_temps(&dir.path().join("new.bin")),
+            [f.temp_path().to_path_buf()]
+        );
     }
 
     #[test]

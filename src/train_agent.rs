@@ -8,9 +8,12 @@
 //! [`crate::config::AgentRunConfig::standardize_goal`]). The random baseline needs no
 //! observation: rendering and SFA are skipped for it.
 //!
-//! Checkpoints are taken between episodes (agent, random streams, episode count); `--resume`
-//! copies the finished episodes of the interrupted log into a new one and continues, ending where
-//! an uninterrupted run would.
+//! Checkpoints are taken between episodes (agent, random streams, episode count), each after
+//! the log's messages so far were made durable ([`LogWriter::durable_point`]). `--resume`
+//! copies the finished episodes into a new log and continues, ending where an uninterrupted
+//! run would: from the log closed by Ctrl-C, SIGTERM or SIGHUP, or, after a hard stop (SIGKILL,
+//! a second Ctrl-C, a full disk), from the durable part of the unfinished file the checkpoint
+//! names.
 
 use crate::agent::{
     build_agent, load_checkpoint, save_checkpoint, Agent, AgentError, AgentKind, AnyAgent,
@@ -137,6 +140,26 @@ struct Checkpoint<A> {
     wall_time: f64,
     env: EnvState,
     agent: A,
+    /// Where the log's messages up to `episodes_done` are durable: the temporary file of the
+    /// log being written and its synced length (see [`LogWriter::durable_point`]). A run killed
+    /// outright (SIGKILL, a second Ctrl-C, a full disk) resumes from there.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    log: Option<DurableLog>,
+}
+
+/// A prefix of an unfinished log that is on disk.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+struct DurableLog {
+    temp: PathBuf,
+    len: u64,
+}
+
+/// Where a resumed run finds its finished episodes.
+enum OldLog {
+    /// The log closed under its name by a clean stop.
+    Closed(PathBuf),
+    /// The durable prefix of the unfinished file of a run killed outright.
+    Durable(DurableLog),
 }
 
 /// Turns frames into observations: render the joints, SFA features, append the goal.
@@ -507,26 +530,9 @@ pub fn train_agent(
         command: opts.command.clone(),
     };
     let ckpt_path = checkpoint_path(&opts.out);
-    // Check before the new log's temporary file replaces anything.
-    if opts.resume && !opts.out.exists() {
-        bail!(
-            "cannot resume: the interrupted log {} is missing. A run stopped by Ctrl-C, SIGTERM or \
-             SIGHUP closes its log there; one killed outright leaves only an unfinished temporary \
-             file, and must be rerun without --resume",
-            opts.out.display()
-        );
-    }
-    let mut writer = LogWriter::create(&opts.out, provenance)?;
-    writer.add_channel(TOPIC_EPISODE, "sfa_icac.Episode", EPISODE_SCHEMA)?;
-    writer.add_channel(TOPIC_GREEDY_EPISODE, "sfa_icac.Episode", EPISODE_SCHEMA)?;
-    writer.add_channel(TOPIC_STEP, "sfa_icac.Step", STEP_SCHEMA)?;
-    writer.add_channel(TOPIC_IMAGE, "foxglove.RawImage", RAW_IMAGE_SCHEMA)?;
-
-    let mut returns: Vec<f64> = Vec::with_capacity(episodes);
-    let mut steps_hist: Vec<f64> = Vec::with_capacity(episodes);
-    let mut start_episode = 0u64;
-    let mut wall_offset = 0.0;
-    if opts.resume {
+    // Resuming: the checkpoint, and where the finished episodes are, checked before anything is
+    // written.
+    let resume = if opts.resume {
         let ck: Checkpoint<AnyAgent> = load_checkpoint(&ckpt_path)
             .map_err(|e| anyhow::anyhow!("cannot resume from {}: {e}", ckpt_path.display()))?;
         if ck.agent_kind != opts.agent || ck.reward != opts.reward || ck.seed != seed {
@@ -544,11 +550,54 @@ pub fn train_agent(
                 ckpt_path.display()
             );
         }
+        let old = match &ck.log {
+            // Killed outright: the unfinished file the checkpoint names.
+            Some(d) if d.temp.exists() => OldLog::Durable(d.clone()),
+            // Stopped by Ctrl-C, SIGTERM or SIGHUP: the log was closed under its name.
+            _ if opts.out.exists() => OldLog::Closed(opts.out.clone()),
+            _ => bail!(
+                "cannot resume: neither the interrupted log {} nor the unfinished file its \
+                 checkpoint names{} is there; rerun without --resume",
+                opts.out.display(),
+                ck.log
+                    .as_ref()
+                    .map(|d| format!(" ({})", d.temp.display()))
+                    .unwrap_or_default()
+            ),
+        };
+        Some((ck, old))
+    } else {
+        None
+    };
+    // What earlier runs killed outright left behind (but the file resumed from).
+    let keep = resume.as_ref().and_then(|(_, old)| match old {
+        OldLog::Durable(d) => Some(d.temp.clone()),
+        OldLog::Closed(_) => None,
+    });
+    for t in crate::store::leftover_temps(&opts.out)
+        .into_iter()
+        .chain(crate::store::leftover_temps(&ckpt_path))
+    {
+        if keep.as_ref() != Some(&t) {
+            let _ = std::fs::remove_file(t);
+        }
+    }
+    let mut writer = LogWriter::create(&opts.out, provenance)?;
+    writer.add_channel(TOPIC_EPISODE, "sfa_icac.Episode", EPISODE_SCHEMA)?;
+    writer.add_channel(TOPIC_GREEDY_EPISODE, "sfa_icac.Episode", EPISODE_SCHEMA)?;
+    writer.add_channel(TOPIC_STEP, "sfa_icac.Step", STEP_SCHEMA)?;
+    writer.add_channel(TOPIC_IMAGE, "foxglove.RawImage", RAW_IMAGE_SCHEMA)?;
+
+    let mut returns: Vec<f64> = Vec::with_capacity(episodes);
+    let mut steps_hist: Vec<f64> = Vec::with_capacity(episodes);
+    let mut start_episode = 0u64;
+    let mut wall_offset = 0.0;
+    // The unfinished file resumed from: removed once a checkpoint or the finished log no
+    // longer needs it.
+    let mut stale_temp: Option<PathBuf> = None;
+    if let Some((ck, old)) = resume {
         // Copy the finished episodes of the interrupted log into the new one.
-        let old = LogFile::open(&opts.out).with_context(|| {
-            format!("resuming needs the interrupted log {}", opts.out.display())
-        })?;
-        old.for_each_message(|topic, t, data| {
+        let copy = |topic: &str, t: u64, data: &[u8]| {
             // Log times encode the episode (see `log_time`): keep what finished episodes wrote.
             if frame_episode(t) >= ck.episodes_done {
                 return Ok(());
@@ -563,15 +612,40 @@ pub fn train_agent(
                 steps_hist.push(r.steps as f64);
             }
             writer.write_raw(topic, t, data)
-        })?;
+        };
+        let source = match &old {
+            OldLog::Closed(path) => {
+                LogFile::open(path)
+                    .with_context(|| {
+                        format!("resuming needs the interrupted log {}", path.display())
+                    })?
+                    .for_each_message(copy)?;
+                path.clone()
+            }
+            OldLog::Durable(d) => {
+                crate::log::read_durable_messages(&d.temp, d.len, copy)?;
+                stale_temp = Some(d.temp.clone());
+                d.temp.clone()
+            }
+        };
+        if returns.len() as u64 != ck.episodes_done {
+            bail!(
+                "cannot resume: {} holds {} of the {} episodes its checkpoint {} has done",
+                source.display(),
+                returns.len(),
+                ck.episodes_done,
+                ckpt_path.display()
+            );
+        }
         env.restore(&ck.env)?;
         agent = ck.agent;
         start_episode = ck.episodes_done;
         wall_offset = ck.wall_time;
         eprintln!(
-            "resuming {} at episode {}",
+            "resuming {} at episode {} (from {})",
             opts.out.display(),
-            start_episode
+            start_episode,
+            source.display()
         );
     }
 
@@ -626,6 +700,7 @@ pub fn train_agent(
         ));
         let done = episode as usize == episodes;
         if !done && episode % cfg.agent.checkpoint_every as u64 == 0 {
+            let log = writer.durable_point()?;
             save(
                 &ckpt_path,
                 opts,
@@ -635,7 +710,12 @@ pub fn train_agent(
                 wall,
                 &rollout.env,
                 &agent,
+                log,
             )?;
+            writer.keep_if_dropped(); // the checkpoint needs it to resume after an error
+            if let Some(t) = stale_temp.take() {
+                let _ = std::fs::remove_file(t);
+            }
         }
     }
     // Test episodes (AgentRunConfig::greedy_episodes): the actor's mean action, no noise, no
@@ -663,6 +743,7 @@ pub fn train_agent(
     let wall = wall_offset + t0.elapsed().as_secs_f64();
     if !complete && failure.is_none() {
         // Interrupted between episodes: checkpoint so that --resume continues from here.
+        let log = writer.durable_point()?;
         save(
             &ckpt_path,
             opts,
@@ -672,6 +753,7 @@ pub fn train_agent(
             wall,
             &rollout.env,
             &agent,
+            log,
         )?;
     }
     let mut extra = BTreeMap::new();
@@ -705,6 +787,9 @@ pub fn train_agent(
         extra.insert("error".into(), f.clone());
     }
     let bytes = writer.finish(complete, extra)?;
+    if let Some(t) = stale_temp.take() {
+        let _ = std::fs::remove_file(t);
+    }
     if complete {
         let _ = std::fs::remove_file(&ckpt_path);
     }
@@ -749,6 +834,7 @@ fn save(
     wall_time: f64,
     env: &ReachEnv,
     agent: &AnyAgent,
+    (temp, len): (PathBuf, u64),
 ) -> anyhow::Result<()> {
     let ck = Checkpoint {
         agent_kind: opts.agent,
@@ -760,6 +846,7 @@ fn save(
         wall_time,
         env: env.state(),
         agent,
+        log: Some(DurableLog { temp, len }),
     };
     save_checkpoint(path, &ck).with_context(|| format!("writing checkpoint {}", path.display()))?;
     Ok(())

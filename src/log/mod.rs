@@ -66,6 +66,10 @@ pub enum LogError {
 /// ([`crate::store`]); dropped unfinished (an error), it removes its temporary file.
 pub struct LogWriter {
     writer: mcap::Writer<AtomicFile>,
+    /// The temporary file (a second handle, for [`LogWriter::durable_point`]).
+    temp: (PathBuf, std::fs::File),
+    /// [`AtomicFile::keep_if_dropped`] of the file.
+    keep: std::sync::Arc<std::sync::atomic::AtomicBool>,
     path: PathBuf,
     channels: HashMap<&'static str, u16>,
     sequence: u32,
@@ -77,10 +81,16 @@ pub struct LogWriter {
 impl LogWriter {
     /// Creates the parent directory if needed and opens the temporary file.
     pub fn create(path: &Path, provenance: Provenance) -> Result<Self, LogError> {
-        let file = AtomicFile::create(path).map_err(|source| LogError::Create {
+        let create = |source| LogError::Create {
             path: path.to_path_buf(),
             source,
-        })?;
+        };
+        let file = AtomicFile::create(path).map_err(create)?;
+        let temp = (
+            file.temp_path().to_path_buf(),
+            file.handle().map_err(create)?,
+        );
+        let keep = file.keep_if_dropped();
         let writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .chunk_size(Some(1 << 20))
@@ -92,6 +102,8 @@ impl LogWriter {
             })?;
         Ok(Self {
             writer,
+            temp,
+            keep,
             path: path.to_path_buf(),
             channels: HashMap::new(),
             sequence: 0,
@@ -99,6 +111,24 @@ impl LogWriter {
             json: Vec::with_capacity(8192),
             b64: String::with_capacity(8192),
         })
+    }
+
+    /// Closes the current chunk and syncs the file: every message written so far can be read
+    /// back after a hard stop (SIGKILL, power loss), from the temporary file. Returns that
+    /// file and how many of its bytes are durable (see [`read_durable_messages`]).
+    pub fn durable_point(&mut self) -> Result<(PathBuf, u64), LogError> {
+        self.writer.flush().map_err(|e| self.werr(e))?;
+        let len = crate::store::sync_handle(&self.temp.1).map_err(|source| LogError::Write {
+            path: self.path.clone(),
+            source: source.into(),
+        })?;
+        Ok((self.temp.0.clone(), len))
+    }
+
+    /// From now on, an unfinished log dropped on an error stays on disk (a checkpoint refers
+    /// to its durable part); otherwise it is removed.
+    pub fn keep_if_dropped(&self) {
+        self.keep.store(true, std::sync::atomic::Ordering::SeqCst);
     }
 
     fn werr(&self, source: mcap::McapError) -> LogError {
@@ -468,4 +498,42 @@ pub fn read_frames(path: &Path) -> Result<FrameLog, LogError> {
         states,
         metadata,
     })
+}
+
+/// Calls `f(topic, log_time, data)` for every message in the first `len` bytes of the
+/// unfinished log `path` (the temporary file of a writer that was stopped hard), as recorded by
+/// [`LogWriter::durable_point`]: those bytes hold whole chunks. Returns the messages read.
+pub fn read_durable_messages(
+    path: &Path,
+    len: u64,
+    mut f: impl FnMut(&str, u64, &[u8]) -> Result<(), LogError>,
+) -> Result<u64, LogError> {
+    let truncated = |why: String| LogError::Truncated {
+        path: path.to_path_buf(),
+        why,
+    };
+    let mut bytes = std::fs::read(path).map_err(|source| LogError::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    if (bytes.len() as u64) < len {
+        return Err(truncated(format!(
+            "{} bytes, but {len} were durable when the checkpoint was taken",
+            bytes.len()
+        )));
+    }
+    bytes.truncate(len as usize);
+    let stream = mcap::MessageStream::new_with_options(
+        &bytes,
+        enumset::enum_set!(mcap::read::Options::IgnoreEndMagic),
+    )
+    .map_err(|e| truncated(e.to_string()))?;
+    let mut n = 0;
+    for msg in stream {
+        // The durable prefix ends after a whole chunk: the first error is its end.
+        let Ok(msg) = msg else { break };
+        f(&msg.channel.topic, msg.log_time, &msg.data)?;
+        n += 1;
+    }
+    Ok(n)
 }

@@ -1,0 +1,156 @@
+//! Hard stops of the real binary: `train-agent` killed with SIGKILL at 16 seeded random moments
+//! resumes from its last checkpoint and ends with records identical to an uninterrupted run
+//! (every topic; wall times aside), leaving no stray file.
+
+use rand::{Rng, SeedableRng};
+use std::path::Path;
+use std::process::Command;
+
+mod common;
+use common::{bin, run_ok, smoke_path};
+
+/// Every message of a log as (topic, log time, data), with the wall times taken out.
+fn records(path: &Path) -> Vec<(String, u64, String)> {
+    let f = sfa_icac::log::LogFile::open(path).unwrap();
+    let mut out = Vec::new();
+    f.for_each_message(|topic, t, data| {
+        let mut v: serde_json::Value = serde_json::from_slice(data).unwrap();
+        if let Some(o) = v.as_object_mut() {
+            o.remove("wall_time");
+        }
+        out.push((topic.to_string(), t, v.to_string()));
+        Ok(())
+    })
+    .unwrap();
+    let meta = f.metadata().unwrap();
+    assert_eq!(meta["complete"], "true", "{}", path.display());
+    out
+}
+
+fn train_agent(out: &Path) -> Command {
+    let mut c = bin();
+    c.args(["train-agent", "--config"])
+        .arg(smoke_path())
+        .args([
+            "--agent",
+            "cacla",
+            "--reward",
+            "sparse",
+            "--observation",
+            "joints",
+        ])
+        .args([
+            "--seed",
+            "4",
+            "--set",
+            "agent.episodes=40",
+            "--set",
+            "agent.checkpoint_every=2",
+        ])
+        .args(["--set", "agent.log_frames_every=7", "--out"])
+        .arg(out);
+    c
+}
+
+/// The tests here time their kills against a reference run: one at a time.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// The files in `dir`, sorted.
+fn files(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn sigkill_then_resume_gives_the_uninterrupted_records() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let reference = dir.path().join("reference/run.mcap");
+    let t0 = std::time::Instant::now();
+    run_ok(&mut train_agent(&reference));
+    let full = t0.elapsed();
+    let want = records(&reference);
+    assert!(want.iter().filter(|r| r.0 == "/episode").count() == 40);
+
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2026);
+    let (mut resumed, mut fresh, mut finished) = (0, 0, 0);
+    for trial in 0..16 {
+        let run_dir = dir.path().join(format!("trial{trial}"));
+        let out = run_dir.join("run.mcap");
+        let mut child = train_agent(&out)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        // A random moment after the first checkpoint (every fourth trial: after the start, so
+        // that some runs die before any checkpoint and start over).
+        let ckpt = out.with_file_name("run.mcap.ckpt");
+        if trial % 4 != 3 {
+            while !ckpt.exists() && child.try_wait().unwrap().is_none() {
+                std::thread::sleep(std::time::Duration::from_millis(2));
+            }
+        }
+        let at = full.mul_f64(rng.random_range(0.0..0.3));
+        std::thread::sleep(at);
+        let _ = child.kill(); // SIGKILL (Ok or an error if it had already exited)
+        child.wait().unwrap();
+        if out.exists() && !out.with_file_name("run.mcap.ckpt").exists() {
+            finished += 1; // it had finished before the kill
+            continue;
+        }
+        if out.with_file_name("run.mcap.ckpt").exists() {
+            run_ok(train_agent(&out).arg("--resume"));
+            resumed += 1;
+        } else {
+            // Killed before the first checkpoint: nothing to resume, a fresh run.
+            run_ok(&mut train_agent(&out));
+            fresh += 1;
+        }
+        assert_eq!(records(&out), want, "trial {trial} (killed after {at:?})");
+        assert_eq!(files(&run_dir), ["run.mcap"], "trial {trial}: stray files");
+    }
+    eprintln!("{resumed} resumed, {fresh} started over, {finished} had finished");
+    assert!(
+        resumed >= 10,
+        "{resumed} resumed, {fresh} fresh, {finished} finished: kill earlier"
+    );
+}
+
+#[test]
+fn a_write_limit_stops_train_agent_clearly_and_resume_completes_identically() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    // A full disk, as a file-size limit (prlimit --fsize, no root needed), at two points of the
+    // run: the log fails to grow, the last checkpoint stays valid, and --resume (the limit
+    // lifted) ends where an uninterrupted run does.
+    let dir = tempfile::tempdir().unwrap();
+    let reference = dir.path().join("reference/run.mcap");
+    run_ok(&mut train_agent(&reference));
+    let want = records(&reference);
+    for limit in ["60000", "120000"] {
+        let run_dir = dir.path().join(format!("limit{limit}"));
+        let out = run_dir.join("run.mcap");
+        std::fs::create_dir_all(&run_dir).unwrap();
+        let c = train_agent(&out);
+        let o = Command::new("prlimit")
+            .arg(format!("--fsize={limit}"))
+            .arg(c.get_program())
+            .args(c.get_args())
+            .env("NODEVICE_SELECT", "1")
+            .output()
+            .unwrap();
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "limit {limit}: {e}");
+        assert!(
+            e.contains("run.mcap") && e.contains("File too large"),
+            "{e}"
+        );
+        assert!(out.with_file_name("run.mcap.ckpt").exists());
+        run_ok(train_agent(&out).arg("--resume"));
+        assert_eq!(records(&out), want, "limit {limit}");
+        assert_eq!(files(&run_dir), ["run.mcap"], "limit {limit}: stray files");
+    }
+}
