@@ -345,3 +345,195 @@ fn replayed_terminal_transitions_do_not_bootstrap() {
     let (a, b) = critics_after_replay_with_next_states(false, 0.9, -2.5);
     assert_ne!(a, b, "non-terminal samples must bootstrap on V(s')");
 }
+
+#[test]
+fn config_rejects_zero_negative_and_infinite_rates_noise_and_bound() {
+    let d = CaclaConfig::default;
+    for (bad, field) in [
+        (
+            CaclaConfig {
+                lr_actor: 0.0,
+                ..d()
+            },
+            "lr_actor = 0",
+        ),
+        (
+            CaclaConfig {
+                lr_actor: -0.1,
+                ..d()
+            },
+            "lr_actor = -0.1",
+        ),
+        (
+            CaclaConfig {
+                lr_actor: f32::INFINITY,
+                ..d()
+            },
+            "lr_actor = inf",
+        ),
+        (
+            CaclaConfig {
+                lr_critic: 0.0,
+                ..d()
+            },
+            "lr_critic = 0",
+        ),
+        (CaclaConfig { sigma: 0.0, ..d() }, "sigma = 0"),
+        (
+            CaclaConfig {
+                sigma: f32::INFINITY,
+                ..d()
+            },
+            "sigma = inf",
+        ),
+        (
+            CaclaConfig {
+                action_bound: 0.0,
+                ..d()
+            },
+            "action_bound = 0",
+        ),
+        (
+            CaclaConfig {
+                action_bound: -1.0,
+                ..d()
+            },
+            "action_bound = -1",
+        ),
+        (
+            CaclaConfig {
+                action_bound: f32::INFINITY,
+                ..d()
+            },
+            "action_bound = inf",
+        ),
+    ] {
+        let e = bad.validate().unwrap_err();
+        assert!(
+            e.starts_with(field) && e.contains("expected"),
+            "{field}: {e}"
+        );
+    }
+    assert!(d().validate().is_ok());
+}
+
+#[test]
+fn accessors_report_shapes_config_steps_and_name() {
+    let cfg = small_config();
+    let mut agent = Cacla::new(2, 1, &cfg, 5).unwrap();
+    assert_eq!((agent.obs_dim(), agent.action_dim()), (2, 1));
+    assert_eq!(agent.config(), &cfg);
+    assert_eq!(agent.steps(), 0);
+    for k in 0..3 {
+        agent
+            .learn(&Transition {
+                obs: &[0.1 * k as f32, 0.2],
+                action: &[0.3],
+                reward: -1.0,
+                next_obs: &[0.2, 0.2],
+                terminal: false,
+            })
+            .unwrap();
+    }
+    assert_eq!(agent.steps(), 3);
+    assert_eq!(agent.name(), "cacla");
+    assert!(agent.needs_observation());
+}
+
+/// One online transition from `obs` to `next`, and the critic a hand-made step gives: one SGD
+/// step of 0.5 (V(s) - y)^2 with y = r + gamma V(s') (y = r when terminal), V before the step
+/// (the replay holds only this transition, so the minibatch is it).
+fn critic_after_one_step(terminal: bool) -> (Vec<f32>, Vec<f32>) {
+    use sfa_icac::agent::BatchWorkspace;
+    let cfg = CaclaConfig {
+        batch_size: 4,
+        ..CaclaConfig::default()
+    };
+    let mut agent = Cacla::new(3, 2, &cfg, 11).unwrap();
+    let (obs, next, reward) = ([0.2f32, -0.4, 0.7], [0.9f32, 0.8, -0.6], 0.5);
+    let mut critic = agent.critic().clone();
+    let mut ws = BatchWorkspace::new(&critic, 1);
+    let v_next = critic.forward_batch(&next, 1, &mut ws)[0];
+    let y = if terminal {
+        reward
+    } else {
+        reward + cfg.gamma * v_next
+    };
+    critic.train_batch_towards(&obs, &[y], 1, cfg.lr_critic, &mut ws);
+    agent
+        .learn(&Transition {
+            obs: &obs,
+            action: &[0.1, 0.1],
+            reward,
+            next_obs: &next,
+            terminal,
+        })
+        .unwrap();
+    (agent.critic().params().to_vec(), critic.params().to_vec())
+}
+
+#[test]
+fn the_replay_critic_step_is_one_sgd_step_towards_the_td_target() {
+    for terminal in [false, true] {
+        let (got, want) = critic_after_one_step(terminal);
+        assert_eq!(got, want, "terminal = {terminal}");
+    }
+}
+
+/// A learner and an observation at which its critic's value is clearly positive.
+fn agent_with_positive_value(actor_replay: bool) -> (Cacla, [f32; 3], f32) {
+    let cfg = CaclaConfig {
+        batch_size: 4,
+        actor_replay,
+        ..CaclaConfig::default()
+    };
+    let mut agent = Cacla::new(3, 2, &cfg, 11).unwrap();
+    for k in 0..200 {
+        let x = k as f32 * 0.01;
+        let obs = [x - 1.0, 0.5 - x, (3.0 * x).sin()];
+        let v = agent.value(&obs);
+        if v > 0.01 {
+            return (agent, obs, v);
+        }
+    }
+    panic!("no observation with V > 0.01");
+}
+
+#[test]
+fn the_actor_moves_only_on_a_strictly_positive_td_error() {
+    // Terminal, r = V(s): the TD error is exactly 0, and the actor stays (CACLA: delta > 0).
+    let (mut agent, obs, v) = agent_with_positive_value(false);
+    let before = agent.actor().params().to_vec();
+    let info = agent
+        .learn(&Transition {
+            obs: &obs,
+            action: &[0.9, -0.9],
+            reward: v,
+            next_obs: &obs,
+            terminal: true,
+        })
+        .unwrap();
+    assert_eq!(info.td_error, 0.0);
+    assert!(!info.actor_updated);
+    assert_eq!(agent.actor().params(), &before[..]);
+}
+
+#[test]
+fn actor_replay_tests_each_replayed_td_error_y_minus_v() {
+    // A replayed terminal sample with r slightly below V(s) > 0: delta_b = y_b - V(s_b) < 0, so
+    // neither the online rule nor the replayed copy moves the actor (y_b + V or y_b / V would be
+    // positive).
+    let (mut agent, obs, v) = agent_with_positive_value(true);
+    let before = agent.actor().params().to_vec();
+    let info = agent
+        .learn(&Transition {
+            obs: &obs,
+            action: &[0.9, -0.9],
+            reward: v - 0.001,
+            next_obs: &obs,
+            terminal: true,
+        })
+        .unwrap();
+    assert!(info.td_error < 0.0);
+    assert_eq!(agent.actor().params(), &before[..]);
+}

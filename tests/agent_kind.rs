@@ -88,3 +88,34 @@ fn random_actions_are_uniform_in_the_box() {
     assert!(mean.abs() < 0.02, "mean {mean}");
     assert!((frac - 0.25).abs() < 0.01, "P(a < -0.5) = {frac}");
 }
+
+#[test]
+fn any_agent_passes_every_call_to_its_learner() {
+    // AnyAgent is what train-agent drives: its greedy action is the inner learner's.
+    use sfa_icac::agent::{Agent, CaclaConfig, IcacConfig, ItmConfig};
+    for kind in [AgentKind::Cacla, AgentKind::Icac] {
+        let mut any = sfa_icac::agent::build_agent(
+            kind,
+            5,
+            3,
+            2,
+            &CaclaConfig::default(),
+            &ItmConfig::default(),
+            &IcacConfig::default(),
+            1,
+        )
+        .unwrap();
+        let obs = [0.3, -0.2, 0.1, 0.5, 0.9];
+        let mut a = [9.0f32; 3];
+        any.act_greedy(&obs, &mut a);
+        let mut b = [7.0f32; 3];
+        match &mut any {
+            sfa_icac::agent::AnyAgent::Cacla(c) => c.act_greedy(&obs, &mut b),
+            sfa_icac::agent::AnyAgent::Icac(i) => i.act_greedy(&obs, &mut b),
+            sfa_icac::agent::AnyAgent::Random(_) => unreachable!(),
+        }
+        assert_eq!(a, b, "{kind}");
+        assert!(a.iter().all(|v| v.abs() <= 1.0));
+        assert_eq!(any.name(), kind.as_str());
+    }
+}

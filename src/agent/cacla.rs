@@ -418,7 +418,7 @@ impl Cacla {
                 self.config.lr_actor,
                 &mut self.scratch.ws,
             );
-            if !loss.is_finite() || !self.actor.is_finite() {
+            if !loss.is_finite() {
                 return Err(AgentError::NonFinite {
                     network: "actor".into(),
                 });
@@ -584,5 +584,112 @@ impl Agent for Cacla {
 
     fn name(&self) -> &'static str {
         "cacla"
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn agent(actor_replay: bool) -> Cacla {
+        let cfg = CaclaConfig {
+            batch_size: 4,
+            actor_replay,
+            ..CaclaConfig::default()
+        };
+        Cacla::new(3, 2, &cfg, 11).unwrap()
+    }
+
+    fn transition(reward: f32) -> ([f32; 3], [f32; 2], f32) {
+        ([0.2, -0.4, 0.7], [0.9, -0.9], reward)
+    }
+
+    #[test]
+    fn the_intrinsic_critic_can_only_be_added_before_the_first_step() {
+        let mut a = agent(false);
+        let (obs, action, r) = transition(1.0);
+        a.learn_transition(
+            &Transition {
+                obs: &obs,
+                action: &action,
+                reward: r,
+                next_obs: &obs,
+                terminal: false,
+            },
+            None,
+        )
+        .unwrap();
+        assert!(matches!(
+            a.enable_intrinsic_critic(0.99, 1.0, 3),
+            Err(AgentError::InvalidConfig(m)) if m.contains("after learning started")
+        ));
+        assert!(agent(false).enable_intrinsic_critic(0.99, 1.0, 3).is_ok());
+    }
+
+    /// A learner with an intrinsic critic (weight 2) and a terminal transition at `obs` whose
+    /// extrinsic TD error is `d_ext` and whose intrinsic one is `d_int`; returns the learner
+    /// after `learn_transition` and its actor before.
+    fn learn_with_td_errors(actor_replay: bool, d_ext: f32, d_int: f32) -> (Cacla, Mlp, f32) {
+        let mut a = agent(actor_replay);
+        let gamma_i = 0.9;
+        a.enable_intrinsic_critic(gamma_i, 2.0, 3).unwrap();
+        let (obs, action, _) = transition(0.0);
+        let v = a.value(&obs);
+        let vi = {
+            let mut ws = crate::agent::Workspace::new();
+            a.intrinsic_critic().unwrap().forward(&obs, &mut ws)[0]
+        };
+        // s' = s: d_int = r_int + gamma_I V_I(s) - V_I(s).
+        let r_int = d_int + (1.0 - gamma_i) * vi;
+        let t = Transition {
+            obs: &obs,
+            action: &action,
+            reward: v + d_ext,
+            next_obs: &obs,
+            terminal: true,
+        };
+        let before = a.actor().clone();
+        let (d, _) = a.learn_transition(&t, Some(r_int)).unwrap();
+        (a, before, d)
+    }
+
+    #[test]
+    fn actor_replay_tests_the_extrinsic_plus_weighted_intrinsic_td_error() {
+        // delta_b = delta_ext + beta delta_int, as the online rule tests.
+        // (1) -0.01 + 2 x 1.0 > 0: the replayed copy moves the actor further than the online
+        //     step alone.
+        let (with_replay, before, d) = learn_with_td_errors(true, -0.01, 1.0);
+        assert!((d - 1.99).abs() < 1e-3, "{d}");
+        let (online, _, _) = learn_with_td_errors(false, -0.01, 1.0);
+        let (obs, action, _) = transition(0.0);
+        let dist = |m: &Mlp| {
+            let mut ws = crate::agent::Workspace::new();
+            let out = m.forward(&obs, &mut ws);
+            (out[0] - action[0]).powi(2) + (out[1] - action[1]).powi(2)
+        };
+        assert!(dist(online.actor()) < dist(&before));
+        assert!(dist(with_replay.actor()) < dist(online.actor()));
+        // (2) -1 + 2 x 0.2 < 0: neither rule moves the actor.
+        let (with_replay, before, d) = learn_with_td_errors(true, -1.0, 0.2);
+        assert!((d + 0.6).abs() < 1e-3, "{d}");
+        assert_eq!(with_replay.actor(), &before);
+        // (3) The intrinsic TD error is y_I - V_I(s), not y_I + V_I(s): with a total of
+        //     -2 V_I(s) < 0 the actor stays; adding V_I(s) would make it +2 V_I(s) > 0.
+        let vi = {
+            let mut a = agent(true);
+            a.enable_intrinsic_critic(0.9, 2.0, 3).unwrap();
+            let mut ws = crate::agent::Workspace::new();
+            a.intrinsic_critic().unwrap().forward(&obs, &mut ws)[0]
+        };
+        assert!(vi.abs() > 0.01, "V_I(s) = {vi}: pick another seed");
+        let d_int = 0.2f32.copysign(vi);
+        let (with_replay, before, d) = learn_with_td_errors(true, -2.0 * d_int - 2.0 * vi, d_int);
+        assert!((d + 2.0 * vi).abs() < 1e-3, "{d}");
+        if vi > 0.0 {
+            assert_eq!(with_replay.actor(), &before);
+        } else {
+            let (online, _, _) = learn_with_td_errors(false, -2.0 * d_int - 2.0 * vi, d_int);
+            assert!(dist(with_replay.actor()) < dist(online.actor()));
+        }
     }
 }
