@@ -315,3 +315,34 @@ fn the_node_nearest_to_s_t_learns_the_transition_and_no_other() {
         );
     }
 }
+
+#[test]
+fn predictor_rate_must_be_positive_and_finite() {
+    for lr in [0.0, -0.01, f32::INFINITY, f32::NAN] {
+        let bad = IcacConfig {
+            predictor_lr: lr,
+            ..IcacConfig::default()
+        };
+        let e = bad.validate().unwrap_err();
+        assert!(e.starts_with("predictor_lr = ") && e.contains("> 0"), "{lr}: {e}");
+    }
+}
+
+#[test]
+fn the_recorded_config_keeps_every_non_default_intrinsic_critic_setting() {
+    // The intrinsic critic's settings are left out of the recorded config at their defaults
+    // (older run folders stay up to date), but never when they were changed.
+    let text = |c: &IcacConfig| toml::to_string(c).unwrap();
+    let d = IcacConfig::default();
+    assert!(!text(&d).contains("intrinsic_gamma") && !text(&d).contains("intrinsic_weight"));
+    let g = IcacConfig {
+        intrinsic_gamma: 0.5,
+        ..IcacConfig::default()
+    };
+    assert!(text(&g).contains("intrinsic_gamma = 0.5"), "{}", text(&g));
+    let w = IcacConfig {
+        intrinsic_weight: 0.25,
+        ..IcacConfig::default()
+    };
+    assert!(text(&w).contains("intrinsic_weight = 0.25"), "{}", text(&w));
+}
