@@ -420,17 +420,17 @@ fn config_rejects_zero_negative_and_infinite_rates_noise_and_bound() {
 #[test]
 fn accessors_report_shapes_config_steps_and_name() {
     let cfg = small_config();
-    let mut agent = Cacla::new(2, 1, &cfg, 5).unwrap();
-    assert_eq!((agent.obs_dim(), agent.action_dim()), (2, 1));
+    let mut agent = Cacla::new(3, 2, &cfg, 5).unwrap();
+    assert_eq!((agent.obs_dim(), agent.action_dim()), (3, 2));
     assert_eq!(agent.config(), &cfg);
     assert_eq!(agent.steps(), 0);
     for k in 0..3 {
         agent
             .learn(&Transition {
-                obs: &[0.1 * k as f32, 0.2],
-                action: &[0.3],
+                obs: &[0.1 * k as f32, 0.2, 0.0],
+                action: &[0.3, -0.3],
                 reward: -1.0,
-                next_obs: &[0.2, 0.2],
+                next_obs: &[0.2, 0.2, 0.1],
                 terminal: false,
             })
             .unwrap();
