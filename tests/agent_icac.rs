@@ -23,6 +23,15 @@ fn learning_progress_hand_example() {
     approx::assert_abs_diff_eq!(lp.push(0.0), 1.0, epsilon = 1e-7);
     // averages [0, 0, 0]: the guarded division gives 0
     assert_eq!(lp.push(0.0), 0.0);
+    assert_eq!(lp.current_average(), 0.0);
+    assert_eq!(lp.errors_recorded(), 2);
+    // The current average is the newest: errors [5] -> 5, then [5, 3] -> 4.
+    let mut lp = LearningProgress::new(2, 3);
+    assert_eq!((lp.current_average(), lp.errors_recorded()), (0.0, 0));
+    lp.push(5.0);
+    assert_eq!(lp.current_average(), 5.0);
+    lp.push(3.0);
+    assert_eq!(lp.current_average(), 4.0);
 }
 
 #[test]
