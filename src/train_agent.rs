@@ -700,7 +700,6 @@ pub fn train_agent(
         ));
         let done = episode as usize == episodes;
         if !done && episode % cfg.agent.checkpoint_every as u64 == 0 {
-            let log = writer.durable_point()?;
             save(
                 &ckpt_path,
                 opts,
@@ -710,9 +709,8 @@ pub fn train_agent(
                 wall,
                 &rollout.env,
                 &agent,
-                log,
+                &mut writer,
             )?;
-            writer.keep_if_dropped(); // the checkpoint needs it to resume after an error
             if let Some(t) = stale_temp.take() {
                 let _ = std::fs::remove_file(t);
             }
@@ -743,7 +741,6 @@ pub fn train_agent(
     let wall = wall_offset + t0.elapsed().as_secs_f64();
     if !complete && failure.is_none() {
         // Interrupted between episodes: checkpoint so that --resume continues from here.
-        let log = writer.durable_point()?;
         save(
             &ckpt_path,
             opts,
@@ -753,7 +750,7 @@ pub fn train_agent(
             wall,
             &rollout.env,
             &agent,
-            log,
+            &mut writer,
         )?;
     }
     let mut extra = BTreeMap::new();
@@ -834,8 +831,10 @@ fn save(
     wall_time: f64,
     env: &ReachEnv,
     agent: &AnyAgent,
-    (temp, len): (PathBuf, u64),
+    writer: &mut LogWriter,
 ) -> anyhow::Result<()> {
+    // The log's messages so far on disk first: the checkpoint records how far it is durable.
+    let (temp, len) = writer.durable_point()?;
     let ck = Checkpoint {
         agent_kind: opts.agent,
         reward: opts.reward,
@@ -849,6 +848,8 @@ fn save(
         log: Some(DurableLog { temp, len }),
     };
     save_checkpoint(path, &ck).with_context(|| format!("writing checkpoint {}", path.display()))?;
+    // The checkpoint needs the unfinished log to resume after an error (e.g. a full disk).
+    writer.keep_if_dropped();
     Ok(())
 }
 

@@ -333,7 +333,10 @@ fn predictor_rate_must_be_positive_and_finite() {
             ..IcacConfig::default()
         };
         let e = bad.validate().unwrap_err();
-        assert!(e.starts_with("predictor_lr = ") && e.contains("> 0"), "{lr}: {e}");
+        assert!(
+            e.starts_with("predictor_lr = ") && e.contains("> 0"),
+            "{lr}: {e}"
+        );
     }
 }
 
