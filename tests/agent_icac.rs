@@ -358,3 +358,14 @@ fn the_recorded_config_keeps_every_non_default_intrinsic_critic_setting() {
     };
     assert!(text(&w).contains("intrinsic_weight = 0.25"), "{}", text(&w));
 }
+
+#[test]
+fn icac_reports_its_config() {
+    let icac = IcacConfig {
+        w_lp: 0.5,
+        ..IcacConfig::default()
+    };
+    let cacla = CaclaConfig::default();
+    let agent = Icac::new(3, 2, 2, &cacla, &ItmConfig::default(), &icac, 0).unwrap();
+    assert_eq!(agent.config(), &icac);
+}
