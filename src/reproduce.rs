@@ -467,6 +467,32 @@ impl ReproduceSummary {
     }
 }
 
+/// On Linux, the child gets SIGTERM when this process dies, however it dies (SIGKILL included):
+/// it then checkpoints and closes its log like on Ctrl-C, and no orphan keeps writing into the
+/// folder. Elsewhere a no-op.
+fn die_with_parent(cmd: &mut Command) {
+    #[cfg(target_os = "linux")]
+    {
+        use std::os::unix::process::CommandExt;
+        // SAFETY: getpid, prctl and getppid are async-signal-safe, as pre_exec requires.
+        let parent = unsafe { libc::getpid() };
+        unsafe {
+            cmd.pre_exec(move || {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                // The parent may have died before prctl: then do not start at all.
+                if libc::getppid() != parent {
+                    return Err(std::io::Error::other("the parent process has exited"));
+                }
+                Ok(())
+            });
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = cmd;
+}
+
 /// Writes `text` to `path` atomically ([`crate::store`]) unless it already holds exactly that.
 fn write_if_changed(path: &Path, text: &str) -> anyhow::Result<()> {
     if std::fs::read_to_string(path).ok().as_deref() == Some(text) {
@@ -545,6 +571,8 @@ pub fn reproduce(
     let layout = Layout::new(&opts.out);
     std::fs::create_dir_all(&opts.out)
         .with_context(|| format!("cannot create {}", opts.out.display()))?;
+    // One reproduce per folder at a time: a second would write the same files.
+    let _lock = crate::store::FolderLock::acquire(&opts.out)?;
     write_if_changed(&layout.config(), &cfg.to_toml())?;
     let mut summary = ReproduceSummary {
         stages: Vec::new(),
@@ -690,14 +718,18 @@ pub fn reproduce(
         let f2 = f
             .try_clone()
             .with_context(|| format!("cannot reopen {}", console.display()))?;
-        Command::new(&opts.exe)
-            .args(train_agent_args(Some(&config_path), &layout, run, resume))
+        let mut cmd = Command::new(&opts.exe);
+        cmd.args(train_agent_args(Some(&config_path), &layout, run, resume))
             .stdin(Stdio::null())
             .stdout(f)
-            .stderr(f2)
-            .spawn()
+            .stderr(f2);
+        die_with_parent(&mut cmd);
+        cmd.spawn()
             .with_context(|| format!("cannot start {}", opts.exe.display()))
     };
+    // SIGINT or SIGTERM to this process alone (a cluster's time limit, `kill`) is passed on
+    // once, so every run checkpoints and closes its log.
+    let mut forwarded = false;
     while !pending.is_empty() || !running.is_empty() {
         while running.len() < jobs && !interrupt.load(Ordering::SeqCst) {
             let Some((run, resume, why)) = pending.pop() else {
@@ -717,6 +749,15 @@ pub fn reproduce(
         }
         if interrupt.load(Ordering::SeqCst) {
             pending.clear();
+            if !forwarded {
+                for r in &running {
+                    // SAFETY: kill(2) on a child's PID; no memory is involved.
+                    unsafe {
+                        libc::kill(r.child.id() as libc::pid_t, libc::SIGTERM);
+                    }
+                }
+                forwarded = true;
+            }
         }
         pb.set_message(format!("{} running", running.len()));
         std::thread::sleep(Duration::from_millis(100));

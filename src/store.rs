@@ -166,6 +166,81 @@ pub fn leftover_temps(path: &Path) -> Vec<PathBuf> {
     v
 }
 
+/// An exclusive lock on a folder (`flock` on `DIR/.lock`, which holds the owner's PID), held
+/// until it is dropped or the process ends, however it ends: the kernel releases it.
+pub struct FolderLock {
+    _file: File,
+}
+
+/// Why a folder could not be locked.
+#[derive(thiserror::Error, Debug)]
+pub enum LockError {
+    /// Another process holds it.
+    #[error(
+        "{} is in use by process {pid} (another reproduce writing there): wait for it to \
+         finish, or stop it, then run this again",
+        dir.display()
+    )]
+    Held {
+        /// The folder.
+        dir: PathBuf,
+        /// The holder's PID, as it wrote it ("unknown" if unreadable).
+        pid: String,
+    },
+    /// The lock file could not be opened or locked.
+    #[error("cannot lock {}: {source}", path.display())]
+    Io {
+        /// The lock file.
+        path: PathBuf,
+        /// Why.
+        source: io::Error,
+    },
+}
+
+impl FolderLock {
+    /// Takes the lock on `dir` (created if needed), or says who holds it.
+    pub fn acquire(dir: &Path) -> Result<FolderLock, LockError> {
+        use std::io::Read;
+        use std::os::fd::AsRawFd;
+        let path = dir.join(".lock");
+        let io = |source| LockError::Io {
+            path: path.clone(),
+            source,
+        };
+        std::fs::create_dir_all(dir).map_err(io)?;
+        let mut file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(&path)
+            .map_err(io)?;
+        // SAFETY: flock on a file descriptor this function owns; no memory is shared.
+        if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+            let e = io::Error::last_os_error();
+            if e.kind() != io::ErrorKind::WouldBlock {
+                return Err(io(e));
+            }
+            let mut pid = String::new();
+            let _ = file.read_to_string(&mut pid);
+            let pid = pid.trim();
+            return Err(LockError::Held {
+                dir: dir.to_path_buf(),
+                pid: if pid.is_empty() {
+                    "unknown".into()
+                } else {
+                    pid.into()
+                },
+            });
+        }
+        file.set_len(0).map_err(io)?;
+        file.seek(SeekFrom::Start(0)).map_err(io)?;
+        write!(file, "{}", std::process::id()).map_err(io)?;
+        file.flush().map_err(io)?;
+        Ok(FolderLock { _file: file })
+    }
+}
+
 /// Writes `bytes` to `path` atomically (see the module docs).
 pub fn write(path: &Path, bytes: &[u8]) -> io::Result<()> {
     let mut f = AtomicFile::create(path)?;
@@ -232,6 +307,20 @@ mod tests {
             leftover_temps(&dir.path().join("new.bin")),
             [f.temp_path().to_path_buf()]
         );
+    }
+
+    #[test]
+    fn a_folder_lock_is_exclusive_names_its_holder_and_ends_with_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let lock = FolderLock::acquire(dir.path()).unwrap();
+        // flock locks belong to the open file: a second open, even in this process, is refused.
+        match FolderLock::acquire(dir.path()) {
+            Err(LockError::Held { pid, .. }) => assert_eq!(pid, std::process::id().to_string()),
+            Err(e) => panic!("{e}"),
+            Ok(_) => panic!("a second lock was granted"),
+        }
+        drop(lock);
+        assert!(FolderLock::acquire(dir.path()).is_ok());
     }
 
     #[test]

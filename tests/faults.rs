@@ -1,6 +1,8 @@
 //! Hard stops of the real binary: `train-agent` killed with SIGKILL at 16 seeded random moments
-//! resumes from its last checkpoint and ends with records identical to an uninterrupted run
-//! (every topic; wall times aside), leaving no stray file.
+//! or stopped by a file-size limit resumes from its last checkpoint and ends with records
+//! identical to an uninterrupted run (every topic; wall times aside), leaving no stray file; a
+//! SIGKILLed `reproduce` leaves no orphan and its rerun gives the same Table 1; a second
+//! `reproduce` on a folder in use is refused.
 
 use rand::{Rng, SeedableRng};
 use std::path::Path;
@@ -153,4 +155,121 @@ fn a_write_limit_stops_train_agent_clearly_and_resume_completes_identically() {
         assert_eq!(records(&out), want, "limit {limit}");
         assert_eq!(files(&run_dir), ["run.mcap"], "limit {limit}: stray files");
     }
+}
+
+fn reproduce(out: &Path) -> Command {
+    let mut c = bin();
+    c.args(["reproduce", "--jobs", "2", "--config"])
+        .arg(smoke_path())
+        .args(["--set", "agent.episodes=40", "--out"])
+        .arg(out);
+    c
+}
+
+/// Processes whose command line mentions `needle` (other than this test).
+fn processes_mentioning(needle: &str) -> Vec<u32> {
+    let me = std::process::id();
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .filter_map(|e| e.ok()?.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|&pid| pid != me)
+        .filter(|pid| {
+            std::fs::read(format!("/proc/{pid}/cmdline"))
+                .map(|c| String::from_utf8_lossy(&c).contains(needle))
+                .unwrap_or(false)
+        })
+        .collect()
+}
+
+#[test]
+fn sigkill_of_the_reproduce_parent_leaves_no_orphan_and_a_rerun_gives_the_same_table() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let reference = dir.path().join("reference");
+    run_ok(&mut reproduce(&reference));
+    let out = dir.path().join("killed");
+    let mut parent = reproduce(&out)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Once the agent runs have started (their console logs appear), kill the parent outright.
+    let agents = out.join("agents");
+    let t0 = std::time::Instant::now();
+    while !std::fs::read_dir(&agents).is_ok_and(|d| d.count() >= 2) {
+        assert!(t0.elapsed().as_secs() < 300, "no agent run started");
+        assert!(
+            parent.try_wait().unwrap().is_none(),
+            "reproduce ended early"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    parent.kill().unwrap();
+    parent.wait().unwrap();
+    // Its children got SIGTERM from the kernel: they checkpoint, close their logs and exit.
+    let needle = out.to_string_lossy().into_owned();
+    let t0 = std::time::Instant::now();
+    while !processes_mentioning(&needle).is_empty() {
+        assert!(
+            t0.elapsed().as_secs() < 30,
+            "orphans still running: {:?}",
+            processes_mentioning(&needle)
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    // They stopped, not ran on to the end: the interrupted runs left checkpoints.
+    let checkpoints = std::fs::read_dir(&agents)
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .path()
+                .extension()
+                .is_some_and(|x| x == "ckpt")
+        })
+        .count();
+    assert!(
+        checkpoints >= 1,
+        "no run was interrupted: {:?}",
+        files(&agents)
+    );
+    run_ok(&mut reproduce(&out));
+    // (table1.md also lists the runs' paths, which differ.)
+    assert_eq!(
+        std::fs::read_to_string(out.join("report/table1.csv")).unwrap(),
+        std::fs::read_to_string(reference.join("report/table1.csv")).unwrap(),
+    );
+}
+
+#[test]
+fn a_second_reproduce_on_the_same_folder_is_refused_and_names_the_first() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("r");
+    let mut first = reproduce(&out)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let lock = out.join(".lock");
+    let t0 = std::time::Instant::now();
+    while std::fs::read_to_string(&lock).map_or(true, |s| s.trim().is_empty()) {
+        assert!(
+            t0.elapsed().as_secs() < 60,
+            "the first reproduce took no lock"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    let o = reproduce(&out).output().unwrap();
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    assert!(
+        e.contains("is in use by process") && e.contains(&first.id().to_string()),
+        "{e}"
+    );
+    assert!(first.wait().unwrap().success());
+    // The first one's results are whole: a rerun finds everything up to date.
+    let again = run_ok(&mut reproduce(&out));
+    assert!(again.contains("skipped"), "{again}");
 }
