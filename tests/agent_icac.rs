@@ -369,3 +369,51 @@ fn icac_reports_its_config() {
     let agent = Icac::new(3, 2, 2, &cacla, &ItmConfig::default(), &icac, 0).unwrap();
     assert_eq!(agent.config(), &icac);
 }
+
+#[test]
+fn the_prediction_error_is_the_distance_from_the_forecast_to_s_next() {
+    // Paper Sec. 3: the winner's forward model predicts s_{t+1} from (s_t, a_t); the error is
+    // |prediction - s_{t+1}| before the model learns.
+    let mut agent = small_icac(6);
+    learn_step(&mut agent, [0.0, 0.0], [0.1, 0.0]);
+    let id = agent.itm().node_ids().next().unwrap();
+    let (s, a, s_next) = ([0.05f32, 0.02], [0.3f32, -0.2], [0.4f32, -0.3]);
+    let mut ws = sfa_icac::agent::Workspace::new();
+    let pred = agent
+        .predictor(id)
+        .unwrap()
+        .forward(&[s[0], s[1], a[0], a[1]], &mut ws)
+        .to_vec();
+    let want = ((pred[0] - s_next[0]).powi(2) + (pred[1] - s_next[1]).powi(2)).sqrt();
+    let info = agent
+        .learn(&Transition {
+            obs: &[s[0], s[1], 0.5],
+            action: &a,
+            reward: -1.0,
+            next_obs: &[s_next[0], s_next[1], 0.5],
+            terminal: false,
+        })
+        .unwrap();
+    approx::assert_abs_diff_eq!(info.prediction_error, want, epsilon = 1e-6);
+    // And the model learned towards s_{t+1}: its new forecast is closer.
+    let after = agent
+        .predictor(id)
+        .unwrap()
+        .forward(&[s[0], s[1], a[0], a[1]], &mut ws)
+        .to_vec();
+    let err = |p: &[f32]| ((p[0] - s_next[0]).powi(2) + (p[1] - s_next[1]).powi(2)).sqrt();
+    assert!(err(&after) < want, "{} -> {}", want, err(&after));
+}
+
+#[test]
+fn icac_acts_greedily_with_its_actor_and_names_itself() {
+    let mut agent = small_icac(7);
+    let obs = [0.2, -0.1, 0.5];
+    let mut a = [9.0f32; 2];
+    agent.act_greedy(&obs, &mut a);
+    let mut b = [7.0f32; 2];
+    agent.cacla().clone().act_greedy(&obs, &mut b);
+    assert_eq!(a, b);
+    assert_eq!(agent.name(), "icac");
+    assert!(agent.needs_observation());
+}

@@ -189,3 +189,15 @@ fn node_data_stays_attached_through_removals() {
         "ids must have been reused ({max_id}, {inserted})"
     );
 }
+
+#[test]
+fn a_new_map_is_empty_and_reports_its_settings() {
+    let cfg = config(0.7, 0.1);
+    let mut itm: Itm<()> = Itm::new(3, &cfg).unwrap();
+    assert!(itm.is_empty());
+    assert_eq!(itm.dim(), 3);
+    assert_eq!(itm.config(), &cfg);
+    itm.update(&[0.0, 0.0, 0.0], || (), |_| ());
+    assert!(!itm.is_empty());
+    assert_eq!(itm.len(), 1);
+}
