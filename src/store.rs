@@ -62,11 +62,6 @@ impl AtomicFile {
         })
     }
 
-    /// The final name.
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
-
     /// The temporary name it is written under until [`AtomicFile::commit`].
     pub fn temp_path(&self) -> &Path {
         self.tmp.as_deref().expect("not committed")
