@@ -661,6 +661,11 @@ pub fn train_agent(
         action: [0.0; ACTION_DIM],
         frame: vec![0u8; (cfg.render.width * cfg.render.height) as usize],
     };
+    let checkpoint = |episode, wall, env: &ReachEnv, agent: &AnyAgent, w: &mut LogWriter| {
+        save(
+            &ckpt_path, opts, cfg, &sfa_hash, episode, wall, env, agent, w,
+        )
+    };
     let t0 = Instant::now();
     let mut total_steps = 0u64;
     let mut complete = true;
@@ -700,17 +705,7 @@ pub fn train_agent(
         ));
         let done = episode as usize == episodes;
         if !done && episode % cfg.agent.checkpoint_every as u64 == 0 {
-            save(
-                &ckpt_path,
-                opts,
-                cfg,
-                &sfa_hash,
-                episode,
-                wall,
-                &rollout.env,
-                &agent,
-                &mut writer,
-            )?;
+            checkpoint(episode, wall, &rollout.env, &agent, &mut writer)?;
             if let Some(t) = stale_temp.take() {
                 let _ = std::fs::remove_file(t);
             }
@@ -741,17 +736,7 @@ pub fn train_agent(
     let wall = wall_offset + t0.elapsed().as_secs_f64();
     if !complete && failure.is_none() {
         // Interrupted between episodes: checkpoint so that --resume continues from here.
-        save(
-            &ckpt_path,
-            opts,
-            cfg,
-            &sfa_hash,
-            episode,
-            wall,
-            &rollout.env,
-            &agent,
-            &mut writer,
-        )?;
+        checkpoint(episode, wall, &rollout.env, &agent, &mut writer)?;
     }
     let mut extra = BTreeMap::new();
     extra.insert("agent".into(), opts.agent.to_string());
