@@ -18,7 +18,13 @@ fn main() -> anyhow::Result<()> {
     }
     for path in &args {
         let file = LogFile::open(std::path::Path::new(path))?;
-        let meta = file.metadata()?;
+        let record = file.record()?;
+        let Some(meta) = record.agent() else {
+            anyhow::bail!(
+                "{path} is {}, not a train-agent log",
+                record.output.describe()
+            );
+        };
         let mut eps: Vec<EpisodeRecord> = Vec::new();
         file.for_each_message(|topic, _, data| {
             if topic == TOPIC_EPISODE {
@@ -28,13 +34,14 @@ fn main() -> anyhow::Result<()> {
             }
             Ok(())
         })?;
-        let get = |k: &str| meta.get(k).cloned().unwrap_or_default();
+        let observation = meta
+            .observation
+            .map_or("none".to_string(), |o| format!("{o:?}").to_lowercase());
         println!(
-            "{path}: agent {} reward {} seed {} observation {} episodes {}",
-            get("agent"),
-            get("reward"),
-            get("seed"),
-            get("observation"),
+            "{path}: agent {} reward {} seed {} observation {observation} episodes {}",
+            meta.agent,
+            meta.reward,
+            record.provenance.seed,
             eps.len()
         );
         println!("  episodes    steps   return  reached  intrinsic  nodes");

@@ -10,12 +10,11 @@
 
 use crate::config::Config;
 use crate::log::{self, ArmState, LogWriter};
-use crate::provenance::Provenance;
+use crate::provenance::{FramesRecord, Output, Provenance};
 use crate::render::{arm::arm_boxes, BoxInstance, Renderer};
 use crate::sim::Arm;
 use anyhow::Context;
 use rand::Rng;
-use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -48,13 +47,7 @@ pub fn collect(
     let (w, h) = (cfg.render.width, cfg.render.height);
     let frame_len = (w * h) as usize;
     let batch = cfg.render.batch.max(1) as usize;
-    let provenance = Provenance {
-        kind: "frames".into(),
-        seed: cfg.seed,
-        config_toml: cfg.to_toml(),
-        config_hash: cfg.hash(),
-        command: command.to_string(),
-    };
+    let provenance = Provenance::new(cfg, command);
     let mut arm = Arm::new(&cfg.arm, &cfg.sim)?;
     let mut writer = LogWriter::create(out, provenance)?;
     writer.add_channel(
@@ -139,13 +132,14 @@ pub fn collect(
             boxes.clear();
         }
     }
-    let mut extra = BTreeMap::new();
-    extra.insert("steps_requested".into(), steps.to_string());
-    extra.insert("frames".into(), done.to_string());
-    extra.insert("width".into(), w.to_string());
-    extra.insert("height".into(), h.to_string());
-    extra.insert("adapter".into(), renderer.adapter_summary());
-    let bytes = writer.finish(complete, extra)?;
+    let record = FramesRecord {
+        steps_requested: steps as u64,
+        frames: done as u64,
+        width: w,
+        height: h,
+        adapter: renderer.adapter_summary(),
+    };
+    let bytes = writer.finish(complete, Output::Frames(record))?;
     Ok(CollectSummary {
         frames: done,
         seconds: start.elapsed().as_secs_f64(),

@@ -20,9 +20,9 @@
 use crate::agent::AgentKind;
 use crate::config::Config;
 use crate::log::LogFile;
+use crate::provenance::{Output, RunRecord};
 use crate::task::RewardKind;
 use anyhow::{bail, Context};
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -194,36 +194,52 @@ pub enum Freshness {
     Stale(String),
 }
 
-fn open_log(path: &Path) -> Result<BTreeMap<String, String>, Freshness> {
+/// Opens a log and reads its run record; `Err` is the freshness to report.
+fn open_log(path: &Path) -> Result<(LogFile, RunRecord), Freshness> {
     if !path.exists() {
         return Err(Freshness::Stale("not there yet".into()));
     }
     LogFile::open(path)
-        .and_then(|f| f.metadata())
+        .and_then(|f| f.record().map(|r| (f, r)))
         .map_err(|e| Freshness::Stale(format!("unreadable ({e})")))
+}
+
+/// `UpToDate` when every chunk of `file` reads (CRCs checked) and `topic` holds `expected`
+/// messages: a complete record alone is never enough.
+fn reads_completely(file: &LogFile, topic: &str, expected: u64) -> Freshness {
+    match file.read_all_counting(topic) {
+        Err(e) => Freshness::Stale(format!("it does not read completely ({e})")),
+        Ok(n) if n != expected => Freshness::Stale(format!(
+            "it holds {n} messages on {topic}, expected {expected}"
+        )),
+        Ok(_) => Freshness::UpToDate,
+    }
 }
 
 /// Checks a frames file against the config it should have been made with (for the held-out
 /// frames pass [`heldout_config`]).
 pub fn frames_freshness(path: &Path, expected: &Config) -> Freshness {
-    let meta = match open_log(path) {
-        Ok(m) => m,
+    let (file, record) = match open_log(path) {
+        Ok(x) => x,
         Err(f) => return f,
     };
-    if meta.get("kind").map(String::as_str) != Some("frames") {
-        return Freshness::Stale("it is not a frames file".into());
-    }
-    if meta.get("complete").map(String::as_str) != Some("true") {
+    let Output::Frames(frames) = &record.output else {
+        return Freshness::Stale(format!("it is {}", record.output.describe()));
+    };
+    if !record.complete {
         return Freshness::Stale("it is from an interrupted collect".into());
     }
-    match config_difference(
-        meta.get("config").map_or("", String::as_str),
-        expected,
-        FRAMES_SECTIONS,
-    ) {
-        Some(d) => Freshness::Stale(d),
-        None => Freshness::UpToDate,
+    if let Some(d) = config_difference(&record.provenance.config, expected, FRAMES_SECTIONS) {
+        return Freshness::Stale(d);
     }
+    let steps = expected.collect.steps as u64;
+    if frames.frames != steps {
+        return Freshness::Stale(format!(
+            "its record says {} frames, expected {steps}",
+            frames.frames
+        ));
+    }
+    reads_completely(&file, crate::log::TOPIC_IMAGE, steps)
 }
 
 /// Checks the SFA model (and its report) against the config and the training frames.
@@ -234,25 +250,21 @@ pub fn sfa_freshness(model: &Path, frames: &Path, cfg: &Config) -> Freshness {
     if !crate::train_sfa::report_path(model).exists() {
         return Freshness::Stale("its report is missing".into());
     }
-    let meta = match crate::sfa::SfaNetwork::load(model) {
-        Ok((_, m)) => m,
+    let record = match crate::sfa::SfaNetwork::load(model)
+        .map_err(|e| e.to_string())
+        .and_then(|(_, m)| RunRecord::from_json(&m).map_err(|e| e.to_string()))
+    {
+        Ok(r) => r,
         Err(e) => return Freshness::Stale(format!("unreadable ({e})")),
     };
-    if let Some(d) = config_difference(
-        meta.get("config").and_then(|v| v.as_str()).unwrap_or(""),
-        cfg,
-        SFA_SECTIONS,
-    ) {
+    let Output::SfaModel(sfa) = &record.output else {
+        return Freshness::Stale(format!("it is {}", record.output.describe()));
+    };
+    if let Some(d) = config_difference(&record.provenance.config, cfg, SFA_SECTIONS) {
         return Freshness::Stale(d);
     }
-    let frames_hash = open_log(frames)
-        .ok()
-        .and_then(|m| m.get("config_hash").cloned());
-    let recorded = meta
-        .get("frames_config_hash")
-        .and_then(|v| v.as_str())
-        .map(str::to_string);
-    if frames_hash.is_none() || frames_hash != recorded {
+    let frames_hash = open_log(frames).ok().map(|(_, r)| r.provenance.config_hash);
+    if frames_hash.as_ref() != Some(&sfa.frames_config_hash) {
         return Freshness::Stale("it was trained on other frames".into());
     }
     Freshness::UpToDate
@@ -260,16 +272,16 @@ pub fn sfa_freshness(model: &Path, frames: &Path, cfg: &Config) -> Freshness {
 
 /// Checks one agent log. `model_hash` is the current SFA model's [`crate::provenance::file_hash`].
 pub fn agent_freshness(log: &Path, run: &AgentRun, cfg: &Config, model_hash: &str) -> Freshness {
-    let meta = match open_log(log) {
-        Ok(m) => m,
+    let (file, record) = match open_log(log) {
+        Ok(x) => x,
         Err(f) => return f,
     };
-    if meta.get("kind").map(String::as_str) != Some("agent")
-        || meta.get("agent").map(String::as_str) != Some(run.agent.as_str())
-        || meta.get("reward") != Some(&run.reward.to_string())
-    {
+    let Some(meta) = record
+        .agent()
+        .filter(|m| m.agent == run.agent && m.reward == run.reward)
+    else {
         return Freshness::Stale(format!("it is not a log of {} {}", run.agent, run.reward));
-    }
+    };
     let mut expected = cfg.clone();
     expected.seed = run.seed;
     let sections = if run.agent == AgentKind::Random {
@@ -277,26 +289,27 @@ pub fn agent_freshness(log: &Path, run: &AgentRun, cfg: &Config, model_hash: &st
     } else {
         AGENT_SECTIONS
     };
-    if let Some(d) = config_difference(
-        meta.get("config").map_or("", String::as_str),
-        &expected,
-        sections,
-    ) {
+    if let Some(d) = config_difference(&record.provenance.config, &expected, sections) {
         return Freshness::Stale(d);
     }
-    if run.agent != AgentKind::Random
-        && meta.get("sfa_model_hash").map(String::as_str) != Some(model_hash)
-    {
+    if run.agent != AgentKind::Random && meta.sfa_model_hash.as_deref() != Some(model_hash) {
         return Freshness::Stale("it was made with another SFA model".into());
     }
-    if meta.get("complete").map(String::as_str) != Some("true") {
+    if !record.complete {
         return if crate::train_agent::checkpoint_path(log).exists() {
             Freshness::Resume("it was interrupted; its checkpoint is there".into())
         } else {
             Freshness::Stale("it was interrupted and has no checkpoint".into())
         };
     }
-    Freshness::UpToDate
+    let episodes = cfg.agent.episodes as u64;
+    if meta.episodes != episodes {
+        return Freshness::Stale(format!(
+            "its record says {} episodes, expected {episodes}",
+            meta.episodes
+        ));
+    }
+    reads_completely(&file, crate::log::TOPIC_EPISODE, episodes)
 }
 
 /// Quotes a word for a POSIX shell when it needs it.

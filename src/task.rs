@@ -18,12 +18,30 @@ pub enum RewardKind {
     Sparse,
 }
 
-impl fmt::Display for RewardKind {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
+impl RewardKind {
+    /// Both settings, in the order of the paper's Table 1 rows.
+    pub const ALL: [RewardKind; 2] = [RewardKind::Dense, RewardKind::Sparse];
+
+    /// The lowercase name (`dense`, `sparse`).
+    pub fn as_str(self) -> &'static str {
+        match self {
             RewardKind::Dense => "dense",
             RewardKind::Sparse => "sparse",
-        })
+        }
+    }
+
+    /// The paper's row name (`reward-dense world`, `reward-sparse world`).
+    pub fn label(self) -> &'static str {
+        match self {
+            RewardKind::Dense => "reward-dense world",
+            RewardKind::Sparse => "reward-sparse world",
+        }
+    }
+}
+
+impl fmt::Display for RewardKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
     }
 }
 

@@ -15,6 +15,7 @@
 //! a second Ctrl-C, a full disk), from the durable part of the unfinished file the checkpoint
 //! names.
 
+use crate::agent::Observation;
 use crate::agent::{
     build_agent, load_checkpoint, save_checkpoint, Agent, AgentError, AgentKind, AnyAgent,
     Transition,
@@ -23,13 +24,12 @@ use crate::config::Config;
 use crate::env::{EnvState, ReachEnv};
 use crate::log::messages::{EPISODE_SCHEMA, RAW_IMAGE_SCHEMA, STEP_SCHEMA};
 use crate::log::{EpisodeRecord, LogFile, LogWriter, StepRecord, TOPIC_IMAGE};
-use crate::provenance::Provenance;
+use crate::provenance::{AgentRecord, Output, Provenance};
 use crate::render::{arm::arm_boxes, Renderer};
 use crate::sfa::{SfaForward, SfaNetwork};
 use crate::task::RewardKind;
 use anyhow::{bail, Context};
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -56,29 +56,6 @@ pub struct TrainAgentOptions {
     pub resume: bool,
     /// The command line, for the record.
     pub command: String,
-}
-
-/// What ICAC and CACLA see of the arm (the goal's coordinates are always appended).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum)]
-pub enum Observation {
-    /// The slow features of the rendered frame (the paper's system).
-    #[default]
-    Sfa,
-    /// The true joint angles, scaled to unit variance over the joint box (`q / (pi/2) * sqrt 3`):
-    /// no rendering, no SFA. A control (ours): what the learner does when the state is perfect,
-    /// so a researcher can tell a feature problem from a learning problem. `eval` leaves these
-    /// runs out of Table 1 and lists them.
-    Joints,
-}
-
-impl Observation {
-    /// The metadata value (`sfa+goal`, `joints+goal`).
-    pub fn metadata(self) -> &'static str {
-        match self {
-            Observation::Sfa => "sfa+goal",
-            Observation::Joints => "joints+goal",
-        }
-    }
 }
 
 /// Oracle state of [`Observation::Joints`].
@@ -522,13 +499,7 @@ pub fn train_agent(
         &cfg.agent.icac,
         crate::seed::derive(seed, "agent"),
     )?;
-    let provenance = Provenance {
-        kind: "agent".into(),
-        seed,
-        config_toml: cfg.to_toml(),
-        config_hash: cfg.hash(),
-        command: opts.command.clone(),
-    };
+    let provenance = Provenance::new(cfg, &opts.command);
     let ckpt_path = checkpoint_path(&opts.out);
     // Resuming: the checkpoint, and where the finished episodes are, checked before anything is
     // written.
@@ -738,37 +709,19 @@ pub fn train_agent(
         // Interrupted between episodes: checkpoint so that --resume continues from here.
         checkpoint(episode, wall, &rollout.env, &agent, &mut writer)?;
     }
-    let mut extra = BTreeMap::new();
-    extra.insert("agent".into(), opts.agent.to_string());
-    extra.insert("reward".into(), opts.reward.to_string());
-    extra.insert("episodes_requested".into(), episodes.to_string());
-    extra.insert("episodes".into(), episode.to_string());
-    extra.insert(
-        "sfa_model".into(),
-        opts.sfa_model
-            .as_ref()
-            .map(|p| p.display().to_string())
-            .unwrap_or_default(),
-    );
-    extra.insert("sfa_model_hash".into(), sfa_hash.clone());
-    extra.insert(
-        "observation".into(),
-        if learner {
-            opts.observation.metadata()
-        } else {
-            "none (random agent)"
-        }
-        .into(),
-    );
-    extra.insert("greedy_episodes".into(), greedy_steps.len().to_string());
-    extra.insert(
-        "greedy_mean_steps".into(),
-        format!("{greedy_mean_steps:.2}"),
-    );
-    if let Some(f) = &failure {
-        extra.insert("error".into(), f.clone());
-    }
-    let bytes = writer.finish(complete, extra)?;
+    let record = AgentRecord {
+        agent: opts.agent,
+        reward: opts.reward,
+        observation: learner.then_some(opts.observation),
+        episodes_requested: episodes as u64,
+        episodes: episode,
+        sfa_model: opts.sfa_model.as_ref().map(|p| p.display().to_string()),
+        sfa_model_hash: (!sfa_hash.is_empty()).then(|| sfa_hash.clone()),
+        greedy_episodes: greedy_steps.len() as u64,
+        greedy_mean_steps: (!greedy_steps.is_empty()).then_some(greedy_mean_steps),
+        error: failure.clone(),
+    };
+    let bytes = writer.finish(complete, Output::Agent(record))?;
     if let Some(t) = stale_temp.take() {
         let _ = std::fs::remove_file(t);
     }
@@ -904,13 +857,7 @@ mod tests {
         cfg.task.max_steps = 1;
         cfg.task.goal_radius = radius;
         let dir = tempfile::tempdir().unwrap();
-        let provenance = Provenance {
-            kind: "agent".into(),
-            seed: 0,
-            config_toml: cfg.to_toml(),
-            config_hash: cfg.hash(),
-            command: "test".into(),
-        };
+        let provenance = Provenance::new(&cfg, "test");
         let mut writer = LogWriter::create(&dir.path().join("t.mcap"), provenance).unwrap();
         writer
             .add_channel(TOPIC_STEP, "sfa_icac.Step", STEP_SCHEMA)

@@ -6,7 +6,9 @@
 
 use crate::config::Config;
 use crate::log::{read_frames, FrameLog};
-use crate::provenance::{CRATE_VERSION, GIT_REVISION};
+use crate::provenance::{
+    Output, Provenance, RunRecord, SfaModelRecord, CRATE_VERSION, GIT_REVISION,
+};
 use crate::sfa::{self, metrics, Frames, SfaNetwork, TrainReport};
 use anyhow::{bail, Context};
 use nalgebra::DMatrix;
@@ -184,17 +186,15 @@ pub fn train_sfa(
             .sum::<f64>()
             / h.len().max(1) as f64
     });
-    let metadata = serde_json::json!({
-        "crate_version": CRATE_VERSION,
-        "git_revision": GIT_REVISION,
-        "seed": cfg.seed,
-        "config": cfg.to_toml(),
-        "config_hash": cfg.hash(),
-        "frames": frames.display().to_string(),
-        "frames_config_hash": train_log.metadata.get("config_hash"),
-        "command": command,
-    });
-    net.save(out, &metadata)?;
+    let record = RunRecord {
+        provenance: Provenance::new(cfg, command),
+        complete: true,
+        output: Output::SfaModel(SfaModelRecord {
+            frames: frames.display().to_string(),
+            frames_config_hash: train_log.record.provenance.config_hash.clone(),
+        }),
+    };
+    net.save(out, &record.to_json())?;
     let report = SfaReport {
         crate_version: CRATE_VERSION.into(),
         git_revision: GIT_REVISION.into(),

@@ -172,9 +172,12 @@ fn interrupted_collect(signal: &str) {
         "an interrupted collect must not report success"
     );
     let f = sfa_icac::log::LogFile::open(&path).expect("closed, complete MCAP with summary");
-    let meta = f.metadata().unwrap();
-    assert_eq!(meta["complete"], "false");
-    let frames: usize = meta["frames"].parse().unwrap();
+    let rec = f.record().unwrap();
+    assert!(!rec.complete);
+    let sfa_icac::provenance::Output::Frames(fr) = &rec.output else {
+        panic!("{rec:?}")
+    };
+    let frames = fr.frames as usize;
     assert!(frames > 0 && frames < 2_000_000);
     assert_eq!(f.message_count("/camera/image") as usize, frames);
     assert!(temp_file().is_none());
@@ -203,12 +206,15 @@ fn joints_observation_runs_without_a_model_and_eval_leaves_it_out() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
-    let meta = sfa_icac::log::LogFile::open(&log)
+    let rec = sfa_icac::log::LogFile::open(&log)
         .unwrap()
-        .metadata()
+        .record()
         .unwrap();
-    assert_eq!(meta["observation"], "joints+goal");
-    assert_eq!(meta["complete"], "true");
+    assert_eq!(
+        rec.agent().unwrap().observation,
+        Some(sfa_icac::agent::Observation::Joints)
+    );
+    assert!(rec.complete);
     let e = bin()
         .args(["eval", "--runs"])
         .arg(dir.path())
@@ -245,11 +251,11 @@ fn set_overrides_a_config_value_and_the_log_records_it() {
     let log = dir.path().join("cacla_sparse_s0.mcap");
     let o = run("agent.cacla.sigma=0.25", &log);
     assert!(o.status.success(), "{}", stderr(&o));
-    let meta = sfa_icac::log::LogFile::open(&log)
+    let rec = sfa_icac::log::LogFile::open(&log)
         .unwrap()
-        .metadata()
+        .record()
         .unwrap();
-    let cfg = sfa_icac::config::Config::from_toml(&meta["config"], "log").unwrap();
+    let cfg = sfa_icac::config::Config::from_toml(&rec.provenance.config, "log").unwrap();
     assert_eq!(cfg.agent.cacla.sigma, 0.25);
     // the smoke file's own values stay
     assert_eq!(cfg.agent.greedy_episodes, 2);

@@ -42,9 +42,10 @@ fn collected_file_has_n_frames_and_small_joint_steps() {
     assert_eq!((log.width, log.height), (64, 64));
     assert_eq!(log.pixels.len(), n * 64 * 64);
     assert!(log.complete());
-    assert_eq!(log.metadata["seed"], "5");
-    assert!(log.metadata.contains_key("git_revision"));
-    assert!(log.metadata["config"].contains("[collect]"));
+    let prov = &log.record.provenance;
+    assert_eq!(prov.seed, 5);
+    assert_eq!(prov.git_revision, sfa_icac::provenance::GIT_REVISION);
+    assert!(prov.config.contains("[collect]"));
     let one_deg = 1f32.to_radians();
     let tol = 0.1f32.to_radians();
     let mut moved = 0.0f32;
@@ -114,7 +115,7 @@ fn interrupted_collect_closes_the_file_and_says_so() {
     .unwrap();
     assert!(!s.complete);
     let f = LogFile::open(&path).unwrap();
-    assert_eq!(f.metadata().unwrap()["complete"], "false");
+    assert!(!f.record().unwrap().complete);
 }
 
 /// Largest minus smallest commanded angle, summed over the joints.

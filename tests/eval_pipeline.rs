@@ -3,56 +3,57 @@
 //! that every output file exists and parses.
 
 use approx::assert_abs_diff_eq;
-use sfa_icac::eval::{self, Agent, EvalOptions, FontSource, Period, Quantity, Reward};
+use sfa_icac::agent::Observation;
+use sfa_icac::eval::{self, AgentKind, EvalOptions, FontSource, Period, Quantity, RewardKind};
 use sfa_icac::log::messages::EPISODE_SCHEMA;
 use sfa_icac::log::{EpisodeRecord, LogWriter};
-use sfa_icac::provenance::Provenance;
+use sfa_icac::provenance::{AgentRecord, FramesRecord, Output, Provenance};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// One episode's (return, steps) for a run: episodes 0..100 are "phase A", 100..300 "phase B",
 /// so the final-200 window is exactly phase B and the learning-speed mean is (100 A + 200 B)/300.
-fn plan(agent: Agent, reward: Reward, seed: u64, episode: usize) -> (f64, u64) {
+fn plan(agent: AgentKind, reward: RewardKind, seed: u64, episode: usize) -> (f64, u64) {
     let s = seed as f64;
     let a = episode < 100;
     match (reward, agent) {
-        (Reward::Dense, Agent::Random) => (if a { -410.0 } else { -400.0 }, 200),
-        (Reward::Dense, Agent::Cacla) => {
+        (RewardKind::Dense, AgentKind::Random) => (if a { -410.0 } else { -400.0 }, 200),
+        (RewardKind::Dense, AgentKind::Cacla) => {
             if a {
                 (-100.0 + 2.0 * s, 100 + seed)
             } else {
                 (-40.0 + 2.0 * s, 60 + seed)
             }
         }
-        (Reward::Dense, Agent::Icac) => {
+        (RewardKind::Dense, AgentKind::Icac) => {
             if a {
                 (-20.0 + s, 60 + seed)
             } else {
                 (5.0 + s, 10 + seed)
             }
         }
-        (Reward::Sparse, Agent::Cacla) => {
+        (RewardKind::Sparse, AgentKind::Cacla) => {
             if a {
                 (0.0, 250)
             } else {
                 (2.0 * s, 240 + seed)
             }
         }
-        (Reward::Sparse, Agent::Icac) => {
+        (RewardKind::Sparse, AgentKind::Icac) => {
             if a {
                 (s, 100)
             } else {
                 (10.0, 30)
             }
         }
-        (Reward::Sparse, Agent::Random) => (0.0, 1000),
+        (RewardKind::Sparse, AgentKind::Random) => (0.0, 1000),
     }
 }
 
 struct LogSpec<'a> {
     kind: &'a str,
-    agent: Agent,
-    reward: Reward,
+    agent: AgentKind,
+    reward: RewardKind,
     seed: u64,
     written: usize,
     claimed: usize,
@@ -61,10 +62,11 @@ struct LogSpec<'a> {
 
 fn write_log(path: &Path, spec: &LogSpec<'_>, mut value: impl FnMut(usize) -> (f64, u64)) {
     let prov = Provenance {
-        kind: spec.kind.into(),
         seed: spec.seed,
-        config_toml: format!("[agent]\nkind = \"{}\"\n", spec.agent.key()),
-        config_hash: format!("hash-{}", spec.agent.key()),
+        config: format!("[agent]\nkind = \"{}\"\n", spec.agent.as_str()),
+        config_hash: format!("hash-{}", spec.agent.as_str()),
+        crate_version: "test".into(),
+        git_revision: "test".into(),
         command: "test".into(),
     };
     let mut w = LogWriter::create(path, prov).unwrap();
@@ -84,15 +86,32 @@ fn write_log(path: &Path, spec: &LogSpec<'_>, mut value: impl FnMut(usize) -> (f
         };
         w.write_json("/episode", i as u64 * 1000, &rec).unwrap();
     }
-    let mut extra = BTreeMap::new();
-    extra.insert("agent".into(), spec.agent.key().into());
-    extra.insert("reward".into(), spec.reward.key().into());
-    extra.insert("episodes_requested".into(), spec.claimed.to_string());
-    extra.insert("episodes".into(), spec.claimed.to_string());
-    w.finish(spec.complete, extra).unwrap();
+    let output = if spec.kind == "frames" {
+        Output::Frames(FramesRecord {
+            steps_requested: spec.claimed as u64,
+            frames: spec.claimed as u64,
+            width: 64,
+            height: 64,
+            adapter: "test".into(),
+        })
+    } else {
+        Output::Agent(AgentRecord {
+            agent: spec.agent,
+            reward: spec.reward,
+            observation: Some(Observation::Sfa),
+            episodes_requested: spec.claimed as u64,
+            episodes: spec.claimed as u64,
+            sfa_model: None,
+            sfa_model_hash: None,
+            greedy_episodes: 0,
+            greedy_mean_steps: None,
+            error: None,
+        })
+    };
+    w.finish(spec.complete, output).unwrap();
 }
 
-fn good(kind: &str, agent: Agent, reward: Reward, seed: u64) -> LogSpec<'_> {
+fn good(kind: &str, agent: AgentKind, reward: RewardKind, seed: u64) -> LogSpec<'_> {
     LogSpec {
         kind,
         agent,
@@ -106,7 +125,7 @@ fn good(kind: &str, agent: Agent, reward: Reward, seed: u64) -> LogSpec<'_> {
 
 /// Writes the hand-made data set and the broken files; returns the paths of the broken ones.
 fn make_runs(dir: &Path) -> BTreeMap<&'static str, PathBuf> {
-    // File names deliberately do not say what is inside: eval must use the metadata.
+    // File names deliberately do not say what is inside: eval must use the run record.
     let mut k = 0;
     let mut name = |sub: &str| {
         k += 1;
@@ -114,11 +133,11 @@ fn make_runs(dir: &Path) -> BTreeMap<&'static str, PathBuf> {
     };
     write_log(
         &name("a"),
-        &good("agent", Agent::Random, Reward::Dense, 1),
-        |i| plan(Agent::Random, Reward::Dense, 1, i),
+        &good("agent", AgentKind::Random, RewardKind::Dense, 1),
+        |i| plan(AgentKind::Random, RewardKind::Dense, 1, i),
     );
-    for reward in Reward::ALL {
-        for agent in [Agent::Cacla, Agent::Icac] {
+    for reward in RewardKind::ALL {
+        for agent in [AgentKind::Cacla, AgentKind::Icac] {
             for seed in 1..=3 {
                 write_log(&name("b/c"), &good("agent", agent, reward, seed), |i| {
                     plan(agent, reward, seed, i)
@@ -129,9 +148,11 @@ fn make_runs(dir: &Path) -> BTreeMap<&'static str, PathBuf> {
     let mut bad = BTreeMap::new();
     // Truncated: a valid file cut in half.
     let src = name("tmp");
-    write_log(&src, &good("agent", Agent::Icac, Reward::Dense, 7), |i| {
-        plan(Agent::Icac, Reward::Dense, 7, i)
-    });
+    write_log(
+        &src,
+        &good("agent", AgentKind::Icac, RewardKind::Dense, 7),
+        |i| plan(AgentKind::Icac, RewardKind::Dense, 7, i),
+    );
     let bytes = std::fs::read(&src).unwrap();
     let truncated = dir.join("truncated.mcap");
     std::fs::write(&truncated, &bytes[..bytes.len() / 2]).unwrap();
@@ -145,19 +166,19 @@ fn make_runs(dir: &Path) -> BTreeMap<&'static str, PathBuf> {
             written: 150,
             claimed: 150,
             complete: false,
-            ..good("agent", Agent::Icac, Reward::Dense, 8)
+            ..good("agent", AgentKind::Icac, RewardKind::Dense, 8)
         },
         |_| (1000.0, 1),
     );
     bad.insert("incomplete", incomplete);
-    // Fewer /episode messages than the metadata claims.
+    // Fewer /episode messages than the run record claims.
     let short = dir.join("short.mcap");
     write_log(
         &short,
         &LogSpec {
             written: 300,
             claimed: 310,
-            ..good("agent", Agent::Cacla, Reward::Dense, 9)
+            ..good("agent", AgentKind::Cacla, RewardKind::Dense, 9)
         },
         |_| (1000.0, 1),
     );
@@ -166,7 +187,7 @@ fn make_runs(dir: &Path) -> BTreeMap<&'static str, PathBuf> {
     let frames = dir.join("frames.mcap");
     write_log(
         &frames,
-        &good("frames", Agent::Icac, Reward::Dense, 10),
+        &good("frames", AgentKind::Icac, RewardKind::Dense, 10),
         |_| (1000.0, 1),
     );
     bad.insert("frames", frames);
@@ -207,8 +228,8 @@ fn table1_matches_hand_computed_values() {
     let sum = eval::run_eval(&runs, &out, &EvalOptions::default()).unwrap();
     let t = &sum.table;
     let m = |q, r, p, a| t.cell(q, r, p, a).mean.unwrap();
-    use sfa_icac::eval::Reward::{Dense, Sparse};
-    use Agent::*;
+    use sfa_icac::eval::RewardKind::{Dense, Sparse};
+    use AgentKind::*;
     use Period::*;
     use Quantity::Steps;
     const RET: Quantity = Quantity::Reward;
@@ -379,7 +400,11 @@ fn table1_matches_hand_computed_values() {
         reason("short")
     );
     assert!(reason("short").contains("310"));
-    assert!(reason("frames").contains("kind"), "{}", reason("frames"));
+    assert!(
+        reason("frames").contains("a frames log") && !reason("frames").contains("Some("),
+        "{}",
+        reason("frames")
+    );
     assert!(
         reason("duplicate").contains("duplicate"),
         "{}",
@@ -416,9 +441,9 @@ fn final_window_option_changes_the_window_exactly() {
     // Last 250 = 50 of phase A and 200 of phase B: (50 (-20+s) + 200 (5+s)) / 250 = s -> 2.
     let c = sum.table.cell(
         Quantity::Reward,
-        Reward::Dense,
+        RewardKind::Dense,
         Period::FinalPerformance,
-        Agent::Icac,
+        AgentKind::Icac,
     );
     assert_abs_diff_eq!(c.mean.unwrap(), 2.0, epsilon = 1e-9);
     assert_eq!(c.episodes_used, vec![250; 3]);
@@ -430,9 +455,9 @@ fn final_window_option_changes_the_window_exactly() {
     let sum = eval::run_eval(&runs, &tmp.path().join("out2"), &opts).unwrap();
     let c = sum.table.cell(
         Quantity::Reward,
-        Reward::Dense,
+        RewardKind::Dense,
         Period::FinalPerformance,
-        Agent::Icac,
+        AgentKind::Icac,
     );
     assert_abs_diff_eq!(c.mean.unwrap(), -4.0 / 3.0, epsilon = 1e-9);
     assert_eq!(sum.table.short_runs.len(), 13);
@@ -604,12 +629,12 @@ fn a_folder_without_usable_logs_is_an_error_that_says_why() {
     // Only unusable logs (a frames file, an unfinished run): each is named with its reason.
     write_log(
         &runs.join("frames.mcap"),
-        &good("frames", Agent::Random, Reward::Dense, 0),
+        &good("frames", AgentKind::Random, RewardKind::Dense, 0),
         |_| (0.0, 1),
     );
     let unfinished = LogSpec {
         complete: false,
-        ..good("agent", Agent::Icac, Reward::Sparse, 1)
+        ..good("agent", AgentKind::Icac, RewardKind::Sparse, 1)
     };
     write_log(&runs.join("icac.mcap"), &unfinished, |_| (1.0, 10));
     let e = eval::run_eval(&runs, &tmp.path().join("out"), &fast_opts()).unwrap_err();
@@ -638,30 +663,34 @@ fn example_report_from_synthetic_learning_curves() {
         .unwrap_or_else(|| tmp.path().to_path_buf());
     let runs = base.join("runs");
     let _ = std::fs::remove_dir_all(&runs);
-    for reward in Reward::ALL {
-        for agent in Agent::ALL {
+    for reward in RewardKind::ALL {
+        for agent in AgentKind::ALL {
             for seed in 0..5u64 {
                 let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed * 31 + agent as u64);
                 let n = if seed == 4 { 900 } else { 1000 };
                 let (start, end, tau) = match (agent, reward) {
-                    (Agent::Random, _) => (200.0, 200.0, 1.0),
-                    (Agent::Cacla, Reward::Dense) => (180.0, 60.0, 150.0),
-                    (Agent::Cacla, Reward::Sparse) => (220.0, 250.0, 300.0),
-                    (Agent::Icac, Reward::Dense) => (150.0, 11.0, 60.0),
-                    (Agent::Icac, Reward::Sparse) => (200.0, 30.0, 200.0),
+                    (AgentKind::Random, _) => (200.0, 200.0, 1.0),
+                    (AgentKind::Cacla, RewardKind::Dense) => (180.0, 60.0, 150.0),
+                    (AgentKind::Cacla, RewardKind::Sparse) => (220.0, 250.0, 300.0),
+                    (AgentKind::Icac, RewardKind::Dense) => (150.0, 11.0, 60.0),
+                    (AgentKind::Icac, RewardKind::Sparse) => (200.0, 30.0, 200.0),
                 };
                 let spec = LogSpec {
                     written: n,
                     claimed: n,
                     ..good("agent", agent, reward, seed)
                 };
-                let path = runs.join(format!("{}-{}-{seed}.mcap", agent.key(), reward.key()));
+                let path = runs.join(format!(
+                    "{}-{}-{seed}.mcap",
+                    agent.as_str(),
+                    reward.as_str()
+                ));
                 write_log(&path, &spec, |i| {
                     let mean_steps = end + (start - end) * (-(i as f64) / tau).exp();
                     let steps = (mean_steps * (0.5 + rng.random::<f64>())).clamp(1.0, 1000.0);
                     let ret = match reward {
-                        Reward::Dense => 10.0 - 2.0 * steps + rng.random::<f64>() * 20.0,
-                        Reward::Sparse => {
+                        RewardKind::Dense => 10.0 - 2.0 * steps + rng.random::<f64>() * 20.0,
+                        RewardKind::Sparse => {
                             if rng.random::<f64>() < 200.0 / (200.0 + steps) {
                                 10.0
                             } else {

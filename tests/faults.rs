@@ -24,8 +24,7 @@ fn records(path: &Path) -> Vec<(String, u64, String)> {
         Ok(())
     })
     .unwrap();
-    let meta = f.metadata().unwrap();
-    assert_eq!(meta["complete"], "true", "{}", path.display());
+    assert!(f.record().unwrap().complete, "{}", path.display());
     out
 }
 

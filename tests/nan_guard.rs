@@ -61,7 +61,8 @@ fn diverging_critic_stops_the_run_with_a_readable_log() {
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(e.contains("episode") && e.contains("critic"), "{e}");
     let f = sfa_icac::log::LogFile::open(&out).expect("the log stays readable");
-    let meta = f.metadata().unwrap();
-    assert_eq!(meta["complete"], "false");
-    assert!(meta["error"].contains("critic"), "{:?}", meta.get("error"));
+    let rec = f.record().unwrap();
+    assert!(!rec.complete);
+    let error = rec.agent().unwrap().error.clone().unwrap_or_default();
+    assert!(error.contains("critic"), "{error:?}");
 }

@@ -82,10 +82,11 @@ fn pipeline_runs_end_to_end_and_resume_is_exact() {
                 .arg(&out),
         );
         assert!(stdout.contains("6 episodes"), "{stdout}");
-        let meta = LogFile::open(&out).unwrap().metadata().unwrap();
-        assert_eq!(meta["agent"], agent);
-        assert_eq!(meta["reward"], "sparse");
-        assert_eq!(meta["complete"], "true");
+        let rec = LogFile::open(&out).unwrap().record().unwrap();
+        let meta = rec.agent().unwrap();
+        assert_eq!(meta.agent.as_str(), agent);
+        assert_eq!(meta.reward, sfa_icac::task::RewardKind::Sparse);
+        assert!(rec.complete);
         let (eps, steps, greedy) = all_episodes(&out);
         assert_eq!(eps.len(), 6);
         // test episodes are not training steps: /step holds the training episodes only
@@ -98,8 +99,8 @@ fn pipeline_runs_end_to_end_and_resume_is_exact() {
             assert!(e.steps >= 1 && e.steps <= 100 && (e.reached || e.steps == 100));
         }
         let mean = greedy.iter().map(|e| e.steps as f64).sum::<f64>() / 2.0;
-        assert_eq!(meta["greedy_episodes"], "2");
-        assert_eq!(meta["greedy_mean_steps"], format!("{mean:.2}"));
+        assert_eq!(meta.greedy_episodes, 2);
+        assert_eq!(meta.greedy_mean_steps, Some(mean));
         assert!(stdout.contains("2 test episodes without noise"), "{stdout}");
         assert!(!sfa_icac::train_agent::checkpoint_path(&out).exists());
     }
@@ -141,10 +142,7 @@ fn pipeline_runs_end_to_end_and_resume_is_exact() {
         !first.complete && first.episodes >= 3 && first.episodes < 6,
         "{first:?}"
     );
-    assert_eq!(
-        LogFile::open(&b).unwrap().metadata().unwrap()["complete"],
-        "false"
-    );
+    assert!(!LogFile::open(&b).unwrap().record().unwrap().complete);
     let resumed = train_agent(
         &cfg,
         &opts(b.clone(), true),

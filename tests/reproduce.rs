@@ -123,6 +123,29 @@ fn reproduce_runs_skips_and_reruns_what_a_change_affects() {
     }
     let log = out.join("agents/cacla_dense_s0.mcap");
     assert_ne!(before[&log], after[&log], "the agent run was not remade");
+
+    // 4. A damaged chunk under a complete record: not up to date, remade (the record alone is
+    //    never enough), and nothing else reruns but eval.
+    let damaged = out.join("agents/icac_sparse_s0.mcap");
+    let mut bytes = std::fs::read(&damaged).unwrap();
+    let summary = mcap::read::Summary::read(&bytes).unwrap().unwrap();
+    let chunk = &summary.chunk_indexes[summary.chunk_indexes.len() / 2];
+    let mid = (chunk.chunk_start_offset + chunk.chunk_length / 2) as usize;
+    for b in &mut bytes[mid..mid + 8] {
+        *b ^= 0x5a;
+    }
+    std::fs::write(&damaged, &bytes).unwrap();
+    let fourth = reproduce(&changed, &out);
+    let line = line_of(&fourth, "train-agent");
+    assert!(line.contains(&format!("ran 1 of {RUNS}")), "{fourth}");
+    assert!(fourth.contains("does not read completely"), "{fourth}");
+    assert!(
+        sfa_icac::log::LogFile::open(&damaged)
+            .unwrap()
+            .read_all_counting(sfa_icac::log::TOPIC_EPISODE)
+            .is_ok(),
+        "the remade log reads completely"
+    );
 }
 
 #[test]

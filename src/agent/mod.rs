@@ -167,8 +167,22 @@ pub trait Agent {
     fn name(&self) -> &'static str;
 }
 
+/// What ICAC and CACLA see of the arm (the goal's coordinates are always appended).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Observation {
+    /// The slow features of the rendered frame (the paper's system).
+    #[default]
+    Sfa,
+    /// The true joint angles, scaled to unit variance over the joint box (`q / (pi/2) * sqrt 3`):
+    /// no rendering, no SFA. A control (ours): what the learner does when the state is perfect,
+    /// so a researcher can tell a feature problem from a learning problem. `eval` leaves these
+    /// runs out of Table 1 and lists them.
+    Joints,
+}
+
 /// Which agent to build.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum AgentKind {
     /// Uniformly random actions.
@@ -189,6 +203,15 @@ impl AgentKind {
             AgentKind::Random => "random",
             AgentKind::Cacla => "cacla",
             AgentKind::Icac => "icac",
+        }
+    }
+
+    /// The name used in the paper (`Random`, `CACLA`, `ICAC`).
+    pub fn label(self) -> &'static str {
+        match self {
+            AgentKind::Random => "Random",
+            AgentKind::Cacla => "CACLA",
+            AgentKind::Icac => "ICAC",
         }
     }
 }

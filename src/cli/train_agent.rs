@@ -2,8 +2,9 @@
 
 use super::{interrupted, progress_bar, ConfigArgs};
 use crate::agent::AgentKind;
+use crate::agent::Observation;
 use crate::task::RewardKind;
-use crate::train_agent::{train_agent, Observation, TrainAgentOptions};
+use crate::train_agent::{train_agent, TrainAgentOptions};
 use std::path::PathBuf;
 use std::process::ExitCode;
 

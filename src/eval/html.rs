@@ -108,7 +108,7 @@ pub fn index_html(
         let _ = writeln!(
             s,
             "<tr><td>{}</td><td>{}</td><td class=\"n\">{}</td><td class=\"n\">{}</td><td><code>{}</code></td><td><code>{}</code></td><td><code>{}</code></td></tr>",
-            r.reward.key(),
+            r.reward.as_str(),
             r.agent.label(),
             r.seed,
             r.len(),

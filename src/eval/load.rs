@@ -1,113 +1,26 @@
-//! eval::load: finds the `train-agent` MCAP logs under a directory, reads their metadata and
+//! eval::load: finds the `train-agent` MCAP logs under a directory, reads their run records and
 //! `/episode` records, and decides which runs are used and which are left out (and why).
 
 use super::EvalError;
+use crate::agent::{AgentKind, Observation};
 use crate::log::{EpisodeRecord, LogFile};
+use crate::task::RewardKind;
 use serde::Serialize;
 use std::collections::BTreeMap;
-use std::fmt;
 use std::path::{Path, PathBuf};
 
 use crate::log::TOPIC_EPISODE;
 
-/// The agents compared in Table 1, in the paper's column order.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Agent {
-    /// Uniform random policy.
-    Random,
-    /// CACLA (Van Hasselt & Wiering 2007).
-    Cacla,
-    /// Intrinsically motivated CACLA (the paper's method).
-    Icac,
-}
-
-impl Agent {
-    /// All agents, in the paper's order.
-    pub const ALL: [Agent; 3] = [Agent::Random, Agent::Cacla, Agent::Icac];
-
-    /// The metadata value (`random`, `cacla`, `icac`).
-    pub fn key(self) -> &'static str {
-        match self {
-            Agent::Random => "random",
-            Agent::Cacla => "cacla",
-            Agent::Icac => "icac",
-        }
-    }
-
-    /// The name used in the paper (`Random`, `CACLA`, `ICAC`).
-    pub fn label(self) -> &'static str {
-        match self {
-            Agent::Random => "Random",
-            Agent::Cacla => "CACLA",
-            Agent::Icac => "ICAC",
-        }
-    }
-
-    /// Parses a metadata value.
-    pub fn parse(s: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|a| a.key() == s)
-    }
-}
-
-impl fmt::Display for Agent {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.label())
-    }
-}
-
-/// The two reward settings of the paper (Sec. 4).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Reward {
-    /// 10 on reaching the goal, otherwise minus the tip-to-goal distance.
-    Dense,
-    /// 10 on reaching the goal, otherwise 0.
-    Sparse,
-}
-
-impl Reward {
-    /// Both settings, in the paper's row order.
-    pub const ALL: [Reward; 2] = [Reward::Dense, Reward::Sparse];
-
-    /// The metadata value (`dense`, `sparse`).
-    pub fn key(self) -> &'static str {
-        match self {
-            Reward::Dense => "dense",
-            Reward::Sparse => "sparse",
-        }
-    }
-
-    /// The paper's row name (`reward-dense world`, `reward-sparse world`).
-    pub fn label(self) -> &'static str {
-        match self {
-            Reward::Dense => "reward-dense world",
-            Reward::Sparse => "reward-sparse world",
-        }
-    }
-
-    /// Parses a metadata value.
-    pub fn parse(s: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|r| r.key() == s)
-    }
-}
-
-impl fmt::Display for Reward {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.key())
-    }
-}
-
-/// One complete run: its identity from the metadata and its episodes in order.
+/// One complete run: its identity from the run record and its episodes in order.
 #[derive(Clone, Debug, Serialize)]
 pub struct Run {
     /// The file it was read from.
     pub path: PathBuf,
-    /// Agent (metadata `agent`).
-    pub agent: Agent,
-    /// Reward setting (metadata `reward`).
-    pub reward: Reward,
-    /// Master seed (metadata `seed`).
+    /// Agent (from the run record).
+    pub agent: AgentKind,
+    /// Reward setting (from the run record).
+    pub reward: RewardKind,
+    /// Master seed (from the run record).
     pub seed: u64,
     /// Metadata `config_hash` (empty if absent).
     pub config_hash: String,
@@ -197,53 +110,29 @@ pub fn find_logs(dir: &Path) -> Result<Vec<PathBuf>, EvalError> {
 /// Reads one log; `Err(reason)` says why it cannot be used.
 pub fn read_run(path: &Path) -> Result<Run, String> {
     let file = LogFile::open(path).map_err(|e| format!("unreadable: {e}"))?;
-    let meta = file
-        .metadata()
-        .map_err(|e| format!("no usable metadata: {e}"))?;
-    let get = |k: &str| meta.get(k).map(String::as_str);
-    match get("kind") {
-        Some("agent") => {}
-        other => {
-            return Err(format!(
-                "metadata kind is {other:?}: expected \"agent\" (a train-agent log)"
-            ))
-        }
-    }
-    let agent = get("agent").and_then(Agent::parse).ok_or_else(|| {
-        format!(
-            "metadata agent is {:?}: expected random|cacla|icac",
-            get("agent")
-        )
-    })?;
-    let reward = get("reward").and_then(Reward::parse).ok_or_else(|| {
-        format!(
-            "metadata reward is {:?}: expected dense|sparse",
-            get("reward")
-        )
-    })?;
-    let joints = crate::train_agent::Observation::Joints.metadata();
-    if get("observation") == Some(joints) {
+    let record = file
+        .record()
+        .map_err(|e| format!("no usable run record: {e}"))?;
+    let Some(meta) = record.agent() else {
         return Err(format!(
-            "metadata observation is {joints:?}: a control run on the true joint angles, not a Table 1 run"
+            "it is {}, not a train-agent log",
+            record.output.describe()
         ));
+    };
+    if meta.observation == Some(Observation::Joints) {
+        return Err(
+            "observation is joints: a control run on the true joint angles, not a Table 1 run"
+                .into(),
+        );
     }
-    let seed: u64 = get("seed")
-        .and_then(|s| s.trim().parse().ok())
-        .ok_or_else(|| format!("metadata seed is {:?}: expected an integer", get("seed")))?;
-    let expected: usize = get("episodes")
-        .and_then(|s| s.trim().parse().ok())
-        .ok_or_else(|| {
-            format!(
-                "metadata episodes is {:?}: expected an integer",
-                get("episodes")
-            )
-        })?;
-    if get("complete") != Some("true") {
-        return Err(format!(
-            "incomplete run (metadata complete = {:?}): the run was interrupted",
-            get("complete")
-        ));
+    if !record.complete {
+        return Err(match &meta.error {
+            Some(e) => format!("incomplete run: it stopped early ({e})"),
+            None => "incomplete run: it was interrupted".into(),
+        });
     }
+    let (agent, reward, seed) = (meta.agent, meta.reward, record.provenance.seed);
+    let expected = meta.episodes as usize;
     let mut episodes = Vec::with_capacity(expected);
     file.for_each_message(|topic, _, data| {
         if topic == TOPIC_EPISODE {
@@ -259,13 +148,13 @@ pub fn read_run(path: &Path) -> Result<Run, String> {
     .map_err(|e| format!("unreadable: {e}"))?;
     if episodes.len() < expected {
         return Err(format!(
-            "only {} {TOPIC_EPISODE} messages but metadata says {expected} episodes",
+            "only {} {TOPIC_EPISODE} messages but its run record says {expected} episodes",
             episodes.len()
         ));
     }
     if episodes.len() > expected {
         return Err(format!(
-            "{} {TOPIC_EPISODE} messages but metadata says {expected} episodes",
+            "{} {TOPIC_EPISODE} messages but its run record says {expected} episodes",
             episodes.len()
         ));
     }
@@ -294,8 +183,8 @@ pub fn read_run(path: &Path) -> Result<Run, String> {
         agent,
         reward,
         seed,
-        config_hash: get("config_hash").unwrap_or_default().to_string(),
-        git_revision: get("git_revision").unwrap_or_default().to_string(),
+        config_hash: record.provenance.config_hash.clone(),
+        git_revision: record.provenance.git_revision.clone(),
         episodes,
     })
 }
@@ -304,7 +193,7 @@ pub fn read_run(path: &Path) -> Result<Run, String> {
 /// seed) as an earlier one (in path order) is left out, so no seed is counted twice.
 pub fn load_runs(dir: &Path) -> Result<Loaded, EvalError> {
     let mut loaded = Loaded::default();
-    let mut seen: BTreeMap<(Reward, Agent, u64), PathBuf> = BTreeMap::new();
+    let mut seen: BTreeMap<(RewardKind, AgentKind, u64), PathBuf> = BTreeMap::new();
     for path in find_logs(dir)? {
         match read_run(&path) {
             Ok(run) => {
@@ -314,8 +203,8 @@ pub fn load_runs(dir: &Path) -> Result<Loaded, EvalError> {
                         reason: format!(
                             "duplicate of {} ({} {} seed {}), which is used instead",
                             first.display(),
-                            run.agent.key(),
-                            run.reward.key(),
+                            run.agent.as_str(),
+                            run.reward.as_str(),
                             run.seed
                         ),
                         path,

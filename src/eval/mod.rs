@@ -19,7 +19,9 @@ pub mod plot;
 pub mod stats;
 pub mod table;
 
-pub use load::{Agent, LeftOut, Reward, Run};
+pub use crate::agent::AgentKind;
+pub use crate::task::RewardKind;
+pub use load::{LeftOut, Run};
 pub use plot::FontSource;
 pub use table::{Period, Quantity, Table1};
 
@@ -132,7 +134,7 @@ pub struct EvalSummary {
     /// Every file written, in `out_dir`.
     pub files: Vec<PathBuf>,
     /// Runs used per (agent, reward); every combination is present, possibly empty.
-    pub runs_used: BTreeMap<(Agent, Reward), Vec<UsedRun>>,
+    pub runs_used: BTreeMap<(AgentKind, RewardKind), Vec<UsedRun>>,
     /// Files found but not used, with the reason.
     pub left_out: Vec<LeftOut>,
     /// Table 1 as Markdown (also written to `table1.md`).
@@ -155,18 +157,18 @@ pub const FIGURES: [&str; 6] = [
     "icac_intrinsic",
 ];
 
-fn agent_color(a: Agent) -> (u8, u8, u8) {
+fn agent_color(a: AgentKind) -> (u8, u8, u8) {
     match a {
-        Agent::Random => (120, 120, 120),
-        Agent::Cacla => (31, 119, 180),
-        Agent::Icac => (214, 39, 40),
+        AgentKind::Random => (120, 120, 120),
+        AgentKind::Cacla => (31, 119, 180),
+        AgentKind::Icac => (214, 39, 40),
     }
 }
 
-fn reward_color(r: Reward) -> (u8, u8, u8) {
+fn reward_color(r: RewardKind) -> (u8, u8, u8) {
     match r {
-        Reward::Dense => (214, 39, 40),
-        Reward::Sparse => (148, 103, 189),
+        RewardKind::Dense => (214, 39, 40),
+        RewardKind::Sparse => (148, 103, 189),
     }
 }
 
@@ -229,8 +231,8 @@ pub fn run_eval(
     )?;
 
     let mut runs_used = BTreeMap::new();
-    for agent in Agent::ALL {
-        for reward in Reward::ALL {
+    for agent in AgentKind::ALL {
+        for reward in RewardKind::ALL {
             let used: Vec<UsedRun> = loaded
                 .runs
                 .iter()
@@ -251,7 +253,7 @@ pub fn run_eval(
                         "{} {}: runs have {min} to {max} episodes; the curves stop at episode {min} \
                          (the shortest run), the table uses every episode of each run",
                         agent.label(),
-                        reward.key()
+                        reward.as_str()
                     ));
                 }
             }
@@ -280,7 +282,7 @@ pub fn run_eval(
     let w = opts.smooth.max(1);
     let smooth_note = format!("trailing {w}-episode moving average per run, mean over seeds");
     let band_note = "shaded: +-1 standard error across seeds";
-    let group = |agent: Agent, reward: Reward| -> Vec<&Run> {
+    let group = |agent: AgentKind, reward: RewardKind| -> Vec<&Run> {
         loaded
             .runs
             .iter()
@@ -292,9 +294,9 @@ pub fn run_eval(
         (Quantity::Reward, "return", "return per episode"),
         (Quantity::Steps, "steps", "steps per episode"),
     ] {
-        for reward in Reward::ALL {
+        for reward in RewardKind::ALL {
             let mut series = Vec::new();
-            for agent in Agent::ALL {
+            for agent in AgentKind::ALL {
                 let runs: Vec<Vec<f64>> = group(agent, reward)
                     .iter()
                     .map(|r| match quantity {
@@ -311,11 +313,15 @@ pub fn run_eval(
                 }
             }
             figures.push((
-                format!("fig2_{}_{what}", reward.key()),
+                format!("fig2_{}_{what}", reward.as_str()),
                 plot::Figure {
                     title: format!(
                         "Fig. 2 ({}): {} in the {}",
-                        if reward == Reward::Dense { "b" } else { "c" },
+                        if reward == RewardKind::Dense {
+                            "b"
+                        } else {
+                            "c"
+                        },
                         if quantity == Quantity::Reward {
                             "extrinsic return"
                         } else {
@@ -346,8 +352,8 @@ pub fn run_eval(
         ),
     ] {
         let mut series = Vec::new();
-        for reward in Reward::ALL {
-            let runs: Vec<Vec<f64>> = group(Agent::Icac, reward)
+        for reward in RewardKind::ALL {
+            let runs: Vec<Vec<f64>> = group(AgentKind::Icac, reward)
                 .iter()
                 .map(|r| {
                     r.episodes
@@ -364,7 +370,7 @@ pub fn run_eval(
                 .collect();
             if let Some(curve) = curves::aggregate(&runs, smooth) {
                 series.push(plot::Series {
-                    label: format!("{} reward (n={})", reward.key(), runs.len()),
+                    label: format!("{} reward (n={})", reward.as_str(), runs.len()),
                     color: reward_color(reward),
                     curve,
                 });

@@ -4,9 +4,10 @@
 //! Welch's t-test of ICAC against CACLA, the paper's values beside ours, and the Markdown, CSV and
 //! JSON renderings.
 
-use super::load::{Agent, Reward, Run};
+use super::load::Run;
 use super::stats::{self, ConfidenceInterval, WelchTest};
 use super::EvalOptions;
+use super::{AgentKind, RewardKind};
 use serde::Serialize;
 use std::fmt::Write as _;
 
@@ -80,8 +81,8 @@ impl Period {
 }
 
 /// REFERENCE DATA, not results: Table 1 of Hafez et al. (ESANN 2018), as printed, indexed
-/// `[quantity][reward][period][agent]` in the order of [`Quantity::ALL`], [`Reward::ALL`],
-/// [`Period::ALL`] and [`Agent::ALL`] (Random, CACLA, ICAC). Averages over 10 runs of 1000
+/// `[quantity][reward][period][agent]` in the order of [`Quantity::ALL`], [`RewardKind::ALL`],
+/// [`Period::ALL`] and [`AgentKind::ALL`] (Random, CACLA, ICAC). Averages over 10 runs of 1000
 /// episodes in V-REP; the paper gives no spread.
 pub const PAPER_TABLE1: [[[[f64; 3]; 2]; 2]; 2] = [
     // Mean reward per episode.
@@ -99,7 +100,12 @@ pub const PAPER_TABLE1: [[[[f64; 3]; 2]; 2]; 2] = [
 ];
 
 /// The paper's Table 1 value for one cell (reference data, see [`PAPER_TABLE1`]).
-pub fn paper_value(quantity: Quantity, reward: Reward, period: Period, agent: Agent) -> f64 {
+pub fn paper_value(
+    quantity: Quantity,
+    reward: RewardKind,
+    period: Period,
+    agent: AgentKind,
+) -> f64 {
     PAPER_TABLE1[quantity as usize][reward as usize][period as usize][agent as usize]
 }
 
@@ -108,12 +114,12 @@ pub fn paper_value(quantity: Quantity, reward: Reward, period: Period, agent: Ag
 pub struct Cell {
     /// What is averaged.
     pub quantity: Quantity,
-    /// Reward setting.
-    pub reward: Reward,
+    /// RewardKind setting.
+    pub reward: RewardKind,
     /// Period.
     pub period: Period,
-    /// Agent.
-    pub agent: Agent,
+    /// AgentKind.
+    pub agent: AgentKind,
     /// Seeds of the runs used, ascending.
     pub seeds: Vec<u64>,
     /// Per run (same order as `seeds`): the mean of the quantity over the period's episodes.
@@ -133,8 +139,8 @@ pub struct Cell {
 pub struct WelchCell {
     /// What is compared.
     pub quantity: Quantity,
-    /// Reward setting.
-    pub reward: Reward,
+    /// RewardKind setting.
+    pub reward: RewardKind,
     /// Period.
     pub period: Period,
     /// Number of ICAC seeds.
@@ -179,8 +185,8 @@ pub fn compute_table1(runs: &[Run], opts: &EvalOptions) -> Table1 {
             short_runs.push(format!(
                 "{} ({} {} seed {}): {} episodes < final window {}",
                 run.path.display(),
-                run.agent.key(),
-                run.reward.key(),
+                run.agent.as_str(),
+                run.reward.as_str(),
                 run.seed,
                 run.len(),
                 opts.final_window
@@ -188,9 +194,9 @@ pub fn compute_table1(runs: &[Run], opts: &EvalOptions) -> Table1 {
         }
     }
     for quantity in Quantity::ALL {
-        for reward in Reward::ALL {
+        for reward in RewardKind::ALL {
             for period in Period::ALL {
-                for agent in Agent::ALL {
+                for agent in AgentKind::ALL {
                     let group: Vec<&Run> = runs
                         .iter()
                         .filter(|r| r.agent == agent && r.reward == reward)
@@ -284,7 +290,13 @@ pub fn fmt_ci(ci: Option<&ConfidenceInterval>) -> String {
 
 impl Table1 {
     /// The cell for one quantity, reward setting, period and agent.
-    pub fn cell(&self, quantity: Quantity, reward: Reward, period: Period, agent: Agent) -> &Cell {
+    pub fn cell(
+        &self,
+        quantity: Quantity,
+        reward: RewardKind,
+        period: Period,
+        agent: AgentKind,
+    ) -> &Cell {
         self.cells
             .iter()
             .find(|c| {
@@ -297,7 +309,7 @@ impl Table1 {
     }
 
     /// The ICAC-vs-CACLA test for one quantity, reward setting and period.
-    pub fn welch(&self, quantity: Quantity, reward: Reward, period: Period) -> &WelchCell {
+    pub fn welch(&self, quantity: Quantity, reward: RewardKind, period: Period) -> &WelchCell {
         self.welch
             .iter()
             .find(|w| w.quantity == quantity && w.reward == reward && w.period == period)
@@ -331,14 +343,14 @@ impl Table1 {
                 "| reward | agent | seeds | learning speed | {lvl} CI | paper | final performance | {lvl} CI | paper |"
             );
             let _ = writeln!(s, "|---|---|---:|---:|---|---:|---:|---|---:|");
-            for reward in Reward::ALL {
-                for agent in Agent::ALL {
+            for reward in RewardKind::ALL {
+                for agent in AgentKind::ALL {
                     let ls = self.cell(quantity, reward, Period::LearningSpeed, agent);
                     let fp = self.cell(quantity, reward, Period::FinalPerformance, agent);
                     let _ = writeln!(
                         s,
                         "| {} | {} | {} | {} | {} | {:.2} | {} | {} | {:.2} |",
-                        reward.key(),
+                        reward.as_str(),
                         agent.label(),
                         ls.seeds.len(),
                         fmt_value(ls.mean),
@@ -370,7 +382,7 @@ impl Table1 {
                 s,
                 "| {} | {} | {} | {} | {} | {t} | {df} | {p} |",
                 w.quantity.key(),
-                w.reward.key(),
+                w.reward.as_str(),
                 w.period.label(),
                 w.n_icac,
                 w.n_cacla
@@ -404,7 +416,7 @@ impl Table1 {
                 .map(u64::to_string)
                 .collect::<Vec<_>>()
                 .join(" ");
-            let test = if c.agent == Agent::Icac {
+            let test = if c.agent == AgentKind::Icac {
                 self.welch(c.quantity, c.reward, c.period).test
             } else {
                 None
@@ -413,9 +425,9 @@ impl Table1 {
                 s,
                 "{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
                 c.quantity.key(),
-                c.reward.key(),
+                c.reward.as_str(),
                 c.period.key(),
-                c.agent.key(),
+                c.agent.as_str(),
                 c.seeds.len(),
                 seeds,
                 num(c.mean),
@@ -449,8 +461,8 @@ impl Table1 {
                  <tr><th>ours</th><th>{lvl} CI</th><th>paper</th><th>ours</th><th>{lvl} CI</th><th>paper</th></tr>",
                 self.final_window
             );
-            for reward in Reward::ALL {
-                for agent in Agent::ALL {
+            for reward in RewardKind::ALL {
+                for agent in AgentKind::ALL {
                     let ls = self.cell(quantity, reward, Period::LearningSpeed, agent);
                     let fp = self.cell(quantity, reward, Period::FinalPerformance, agent);
                     let _ = writeln!(
@@ -484,7 +496,7 @@ impl Table1 {
                 s,
                 "<tr><td>{}</td><td>{}</td><td>{}</td><td class=\"n\">{}</td><td class=\"n\">{}</td><td class=\"n\">{t}</td><td class=\"n\">{df}</td><td class=\"n\">{p}</td></tr>",
                 w.quantity.key(),
-                w.reward.key(),
+                w.reward.as_str(),
                 w.period.label(),
                 w.n_icac,
                 w.n_cacla

@@ -7,7 +7,7 @@ pub mod messages;
 
 pub use messages::{ArmState, EpisodeRecord, RawImage, StepRecord, Timestamp};
 
-use crate::provenance::{self, Provenance};
+use crate::provenance::{self, Output, Provenance, RunRecord};
 use crate::store::AtomicFile;
 use base64::Engine;
 use std::borrow::Cow;
@@ -223,16 +223,16 @@ impl LogWriter {
         r
     }
 
-    /// Writes the metadata record (provenance, `complete`, and `extra`), the summary and the
-    /// index, and renames the file onto its final name. Returns the final size in bytes.
-    pub fn finish(
-        mut self,
-        complete: bool,
-        extra: BTreeMap<String, String>,
-    ) -> Result<u64, LogError> {
-        let mut meta = self.provenance.to_map();
-        meta.insert("complete".into(), complete.to_string());
-        meta.extend(extra);
+    /// Writes the run record (the provenance given at [`LogWriter::create`], `complete` and
+    /// `output`) as metadata, then the summary and the index, and renames the file onto its final
+    /// name. Returns the final size in bytes.
+    pub fn finish(mut self, complete: bool, output: Output) -> Result<u64, LogError> {
+        let meta = RunRecord {
+            provenance: self.provenance.clone(),
+            complete,
+            output,
+        }
+        .to_metadata();
         let record = mcap::records::Metadata {
             name: METADATA_NAME.into(),
             metadata: meta,
@@ -293,21 +293,35 @@ impl LogFile {
         })
     }
 
-    /// The `sfa-icac` metadata record (provenance and `complete`).
-    pub fn metadata(&self) -> Result<BTreeMap<String, String>, LogError> {
+    /// The file's [`RunRecord`] (its `sfa-icac` metadata).
+    pub fn record(&self) -> Result<RunRecord, LogError> {
         for idx in &self.summary.metadata_indexes {
             if idx.name == METADATA_NAME {
                 let m = mcap::read::metadata(&self.bytes, idx).map_err(|e| LogError::Content {
                     path: self.path.clone(),
                     message: format!("unreadable metadata record: {e}"),
                 })?;
-                return Ok(m.metadata);
+                return RunRecord::from_metadata(&m.metadata).map_err(|e| LogError::Content {
+                    path: self.path.clone(),
+                    message: e.to_string(),
+                });
             }
         }
         Err(LogError::Content {
             path: self.path.clone(),
             message: format!("no `{METADATA_NAME}` metadata record: not written by sfa-icac"),
         })
+    }
+
+    /// Reads every message (checking every chunk's CRC) and returns how many are on `topic`:
+    /// what "this file reads completely and holds N of them" is checked with.
+    pub fn read_all_counting(&self, topic: &str) -> Result<u64, LogError> {
+        let mut n = 0;
+        self.for_each_message(|t, _, _| {
+            n += u64::from(t == topic);
+            Ok(())
+        })?;
+        Ok(n)
     }
 
     /// Number of messages on `topic` according to the summary statistics.
@@ -323,12 +337,17 @@ impl LogFile {
             .sum()
     }
 
-    /// Calls `f(topic, log_time, data)` for every message in log-time order of writing.
+    /// Calls `f(topic, log_time, data)` for every message in log-time order of writing; every
+    /// chunk's CRC is checked on the way, so a damaged chunk is an error, never skipped.
     pub fn for_each_message(
         &self,
         mut f: impl FnMut(&str, u64, &[u8]) -> Result<(), LogError>,
     ) -> Result<(), LogError> {
-        let stream = mcap::MessageStream::new(&self.bytes).map_err(|e| LogError::Truncated {
+        let stream = mcap::MessageStream::new_with_options(
+            &self.bytes,
+            enumset::enum_set!(mcap::read::Options::ValidateChunkCrcs),
+        )
+        .map_err(|e| LogError::Truncated {
             path: self.path.clone(),
             why: e.to_string(),
         })?;
@@ -353,8 +372,8 @@ pub struct FrameLog {
     pub pixels: Vec<u8>,
     /// The arm state of every frame.
     pub states: Vec<ArmState>,
-    /// The file's metadata record.
-    pub metadata: BTreeMap<String, String>,
+    /// The file's run record.
+    pub record: RunRecord,
 }
 
 impl FrameLog {
@@ -385,10 +404,7 @@ impl FrameLog {
 
     /// Whether the run that wrote it finished (not interrupted).
     pub fn complete(&self) -> bool {
-        self.metadata
-            .get("complete")
-            .map(|s| s == "true")
-            .unwrap_or(false)
+        self.record.complete
     }
 }
 
@@ -407,13 +423,13 @@ pub const TOPIC_GREEDY_EPISODE: &str = "/greedy_episode";
 /// Reads every frame and arm state of a `collect` file; checks sizes and encoding.
 pub fn read_frames(path: &Path) -> Result<FrameLog, LogError> {
     let file = LogFile::open(path)?;
-    let metadata = file.metadata()?;
-    if metadata.get("kind").map(String::as_str) != Some("frames") {
+    let record = file.record()?;
+    if !matches!(record.output, Output::Frames(_)) {
         return Err(LogError::Content {
             path: path.to_path_buf(),
             message: format!(
-                "metadata kind is {:?}: expected \"frames\" (a file written by `sfa-icac collect`)",
-                metadata.get("kind")
+                "it is {}: expected a frames log (written by `sfa-icac collect`)",
+                record.output.describe()
             ),
         });
     }
@@ -496,7 +512,7 @@ pub fn read_frames(path: &Path) -> Result<FrameLog, LogError> {
         height,
         pixels,
         states,
-        metadata,
+        record,
     })
 }
 
