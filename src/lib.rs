@@ -7,23 +7,21 @@
 //!
 //! Data flows one way: [`sim`] (the arm) -> [`render`] (64x64 frames) -> `sfa` (slow features)
 //! -> `agent` (CACLA / ICAC / random) -> [`log`] (MCAP) -> `eval` (Table 1, Fig. 2).
-//! [`config`] holds every value of a run; [`cli`] is the command line.
+//! [`pipeline`] holds the stages (collect, train-sfa, train-agent, reproduce) that run them and
+//! write through [`store`]; [`config`] holds every value of a run; [`cli`] is the command line.
 #![warn(missing_docs)]
 
 pub mod agent;
 pub mod cli;
-pub mod collect;
 pub mod config;
 pub mod env;
 pub mod eval;
 pub mod log;
+pub mod pipeline;
 pub mod provenance;
 pub mod render;
-pub mod reproduce;
 pub mod seed;
 pub mod sfa;
 pub mod sim;
 pub mod store;
 pub mod task;
-pub mod train_agent;
-pub mod train_sfa;

@@ -1,8 +1,8 @@
 //! `collect` end to end through the library: frames, arm states, determinism, metadata.
 
-use sfa_icac::collect::collect;
 use sfa_icac::config::Config;
 use sfa_icac::log::{read_frames, LogFile};
+use sfa_icac::pipeline::collect::collect;
 use sfa_icac::render::Renderer;
 use std::sync::atomic::AtomicBool;
 
@@ -13,7 +13,7 @@ fn small_config(steps: usize, seed: u64) -> Config {
     cfg
 }
 
-fn run(cfg: &Config, path: &std::path::Path) -> sfa_icac::collect::CollectSummary {
+fn run(cfg: &Config, path: &std::path::Path) -> sfa_icac::pipeline::collect::CollectSummary {
     let mut r = Renderer::new(&cfg.render).expect("an adapter (run scripts/setup.sh)");
     let stop = AtomicBool::new(false);
     collect(

@@ -5,8 +5,8 @@
 use sfa_icac::agent::AgentKind;
 use sfa_icac::config::Config;
 use sfa_icac::log::{EpisodeRecord, LogFile, StepRecord};
+use sfa_icac::pipeline::train_agent::{train_agent, TrainAgentOptions};
 use sfa_icac::task::RewardKind;
-use sfa_icac::train_agent::{train_agent, TrainAgentOptions};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -102,7 +102,7 @@ fn pipeline_runs_end_to_end_and_resume_is_exact() {
         assert_eq!(meta.greedy_episodes, 2);
         assert_eq!(meta.greedy_mean_steps, Some(mean));
         assert!(stdout.contains("2 test episodes without noise"), "{stdout}");
-        assert!(!sfa_icac::train_agent::checkpoint_path(&out).exists());
+        assert!(!sfa_icac::pipeline::train_agent::checkpoint_path(&out).exists());
     }
 
     // Resume: uninterrupted vs interrupted-then-resumed, library level.

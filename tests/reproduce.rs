@@ -217,7 +217,7 @@ fn quick_toml_is_a_smaller_paper_experiment() {
     assert!(c.reproduce.seeds < paper.reproduce.seeds);
     assert_eq!(c.reproduce.agents, paper.reproduce.agents);
     assert_eq!(c.reproduce.rewards, paper.reproduce.rewards);
-    assert_eq!(sfa_icac::reproduce::agent_runs(&c).len(), 18);
+    assert_eq!(sfa_icac::pipeline::reproduce::agent_runs(&c).len(), 18);
 }
 
 #[test]

@@ -27,7 +27,7 @@ pub fn run(args: CollectArgs) -> anyhow::Result<ExitCode> {
     let mut renderer = Renderer::new(&cfg.render)?;
     eprintln!("{}", renderer.adapter_summary());
     let pb = progress_bar(cfg.collect.steps as u64, "collect");
-    let s = crate::collect::collect(
+    let s = crate::pipeline::collect::collect(
         &cfg,
         &args.out,
         &mut renderer,

@@ -1,9 +1,9 @@
 //! `sfa-icac reproduce` (the whole experiment, resumable) and `sfa-icac plan` (the same steps as
-//! shell commands, to run elsewhere). The work is in [`crate::reproduce`].
+//! shell commands, to run elsewhere). The work is in [`crate::pipeline::reproduce`].
 
 use super::{interrupted, ConfigArgs};
 use crate::config::Config;
-use crate::reproduce::{plan, reproduce, ReproduceOptions};
+use crate::pipeline::reproduce::{plan, reproduce, ReproduceOptions};
 use anyhow::Context;
 use std::io::Write;
 use std::path::PathBuf;

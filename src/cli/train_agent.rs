@@ -3,8 +3,8 @@
 use super::{interrupted, progress_bar, ConfigArgs};
 use crate::agent::AgentKind;
 use crate::agent::Observation;
+use crate::pipeline::train_agent::{train_agent, TrainAgentOptions};
 use crate::task::RewardKind;
-use crate::train_agent::{train_agent, TrainAgentOptions};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -90,7 +90,7 @@ pub fn run(args: TrainAgentArgs) -> anyhow::Result<ExitCode> {
         },
         out.display(),
         super::human_bytes(s.bytes),
-        if s.complete { String::new() } else { format!(" [interrupted: resume with --resume; checkpoint {}]", crate::train_agent::checkpoint_path(&out).display()) }
+        if s.complete { String::new() } else { format!(" [interrupted: resume with --resume; checkpoint {}]", crate::pipeline::train_agent::checkpoint_path(&out).display()) }
     );
     Ok(if s.complete {
         ExitCode::SUCCESS

@@ -22,7 +22,7 @@ pub struct TrainSfaArgs {
 
 pub fn run(args: TrainSfaArgs) -> anyhow::Result<ExitCode> {
     let cfg = args.config.load()?;
-    let o = match crate::train_sfa::train_sfa(
+    let o = match crate::pipeline::train_sfa::train_sfa(
         &cfg,
         &args.frames,
         args.heldout.as_deref(),

@@ -264,6 +264,11 @@ impl LogFile {
             path: path.to_path_buf(),
             source,
         })?;
+        Self::from_bytes(path, bytes)
+    }
+
+    /// Checks `bytes`, the contents of `path`, as [`LogFile::open`] does.
+    fn from_bytes(path: &Path, bytes: Vec<u8>) -> Result<Self, LogError> {
         const MAGIC: &[u8] = b"\x89MCAP0\r\n";
         if !bytes.starts_with(MAGIC) {
             return Err(LogError::Content {
@@ -343,23 +348,93 @@ impl LogFile {
         &self,
         mut f: impl FnMut(&str, u64, &[u8]) -> Result<(), LogError>,
     ) -> Result<(), LogError> {
-        let stream = mcap::MessageStream::new_with_options(
-            &self.bytes,
-            enumset::enum_set!(mcap::read::Options::ValidateChunkCrcs),
-        )
-        .map_err(|e| LogError::Truncated {
-            path: self.path.clone(),
-            why: e.to_string(),
-        })?;
-        for msg in stream {
-            let msg = msg.map_err(|e| LogError::Truncated {
+        let mut f = |topic: &str, t: u64, data: &[u8]| f(topic, t, data).map_err(Stop::Caller);
+        match scan_messages(&self.bytes, false, &mut f) {
+            // A damaged opcode can make a whole chunk look like a record to skip: the count
+            // against the summary's statistics tells.
+            Ok(n) => match self.summary.stats.as_ref().map(|s| s.message_count) {
+                Some(expected) if expected != n => Err(LogError::Truncated {
+                    path: self.path.clone(),
+                    why: format!("{n} messages read, but its summary counts {expected}"),
+                }),
+                _ => Ok(()),
+            },
+            Err(Stop::Caller(e)) => Err(e),
+            Err(Stop::Mcap(e)) => Err(LogError::Truncated {
                 path: self.path.clone(),
                 why: e.to_string(),
-            })?;
-            f(&msg.channel.topic, msg.log_time, &msg.data)?;
+            }),
         }
-        Ok(())
     }
+}
+
+/// The longest record a reader accepts (1 GiB, far above any record this crate writes). The
+/// official reader's message stream sets no limit, so a damaged length field made it try to
+/// allocate exabytes and abort the process; with it, such a file is an error.
+const RECORD_LENGTH_LIMIT: usize = 1 << 30;
+
+/// What [`scan_messages`] calls for each message: `(topic, log_time, data)`.
+type OnMessage<'a> = dyn FnMut(&str, u64, &[u8]) -> Result<(), Stop> + 'a;
+
+/// Why [`scan_messages`] stopped early.
+enum Stop {
+    /// The file: damaged, cut short, or not MCAP.
+    Mcap(mcap::McapError),
+    /// The caller's function returned an error.
+    Caller(LogError),
+}
+
+/// Calls `f(topic, log_time, data)` for every message of the MCAP file `bytes`, in the order
+/// written, checking every chunk's CRC and refusing records longer than
+/// [`RECORD_LENGTH_LIMIT`]. `unfinished`: the file may end without its summary and end magic
+/// (a writer stopped hard). Returns the number of messages.
+fn scan_messages(
+    bytes: &[u8],
+    unfinished: bool,
+    f: &mut OnMessage<'_>,
+) -> Result<u64, Stop> {
+    use mcap::records::Record;
+    use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_validate_chunk_crcs(true)
+            // Whole chunks are checked before any of their messages is handed on.
+            .with_prevalidate_chunk_crcs(true)
+            .with_skip_end_magic(unfinished)
+            .with_record_length_limit(RECORD_LENGTH_LIMIT),
+    );
+    let mut rest = bytes;
+    let mut topics: HashMap<u16, String> = HashMap::new();
+    let mut n = 0;
+    while let Some(event) = reader.next_event() {
+        match event.map_err(Stop::Mcap)? {
+            LinearReadEvent::ReadRequest(need) => {
+                let len = need.min(rest.len());
+                reader.insert(len).copy_from_slice(&rest[..len]);
+                reader.notify_read(len);
+                rest = &rest[len..];
+            }
+            LinearReadEvent::Record { data, opcode } => {
+                match mcap::parse_record(opcode, data).map_err(Stop::Mcap)? {
+                    Record::Channel(c) => {
+                        topics.insert(c.id, c.topic);
+                    }
+                    Record::Message { header, data } => {
+                        let topic = topics.get(&header.channel_id).ok_or_else(|| {
+                            Stop::Mcap(mcap::McapError::UnknownChannel(
+                                header.sequence,
+                                header.channel_id,
+                            ))
+                        })?;
+                        f(topic, header.log_time, &data)?;
+                        n += 1;
+                    }
+                    _ => {}
+                }
+            }
+        }
+    }
+    Ok(n)
 }
 
 /// The frames of a `collect` run.
@@ -539,17 +614,88 @@ pub fn read_durable_messages(
         )));
     }
     bytes.truncate(len as usize);
-    let stream = mcap::MessageStream::new_with_options(
-        &bytes,
-        enumset::enum_set!(mcap::read::Options::IgnoreEndMagic),
-    )
-    .map_err(|e| truncated(e.to_string()))?;
+    let mut f = |topic: &str, t: u64, data: &[u8]| f(topic, t, data).map_err(Stop::Caller);
     let mut n = 0;
-    for msg in stream {
-        // The durable prefix ends after a whole chunk: the first error is its end.
-        let Ok(msg) = msg else { break };
-        f(&msg.channel.topic, msg.log_time, &msg.data)?;
+    let mut count = |topic: &str, t: u64, data: &[u8]| {
         n += 1;
+        f(topic, t, data)
+    };
+    match scan_messages(&bytes, true, &mut count) {
+        // The durable prefix ends after a whole chunk: an error there is its end (a resumed run
+        // then checks that it holds every finished episode).
+        Ok(_) | Err(Stop::Mcap(_)) => Ok(n),
+        Err(Stop::Caller(e)) => Err(e),
     }
-    Ok(n)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::provenance::FramesRecord;
+
+    /// A small log of three chunks: 30 episode-like JSON messages and 3 frames.
+    fn small_log(dir: &Path) -> Vec<u8> {
+        let path = dir.join("small.mcap");
+        let prov = Provenance::new(&crate::config::Config::default(), "test");
+        let mut w = LogWriter::create(&path, prov).unwrap();
+        w.add_channel(TOPIC_EPISODE, "sfa_icac.Episode", messages::EPISODE_SCHEMA)
+            .unwrap();
+        w.add_channel(TOPIC_IMAGE, "foxglove.RawImage", messages::RAW_IMAGE_SCHEMA)
+            .unwrap();
+        for chunk in 0..3u64 {
+            for i in 0..10u64 {
+                let e = serde_json::json!({"episode": chunk * 10 + i, "steps": 17 * i});
+                w.write_json(TOPIC_EPISODE, chunk * 1000 + i, &e).unwrap();
+            }
+            let px: Vec<u8> = (0..64 * 64).map(|k| (k * 7 % 251) as u8).collect();
+            w.write_image(TOPIC_IMAGE, chunk * 1000 + 999, 64, 64, &px)
+                .unwrap();
+            w.durable_point().unwrap(); // closes the chunk
+        }
+        let frames = FramesRecord {
+            steps_requested: 3,
+            frames: 3,
+            width: 64,
+            height: 64,
+            adapter: "test".into(),
+        };
+        w.finish(true, Output::Frames(frames)).unwrap();
+        std::fs::read(&path).unwrap()
+    }
+
+    /// Every message of `f` as (topic, log time, data).
+    fn all_messages(f: &LogFile) -> Result<Vec<(String, u64, Vec<u8>)>, LogError> {
+        let mut v = Vec::new();
+        f.for_each_message(|t, time, d| {
+            v.push((t.to_string(), time, d.to_vec()));
+            Ok(())
+        })?;
+        Ok(v)
+    }
+
+    #[test]
+    fn a_damaged_byte_anywhere_is_an_error_or_changes_nothing_read_never_a_panic() {
+        let dir = tempfile::tempdir().unwrap();
+        let good = small_log(dir.path());
+        let file = LogFile::from_bytes(Path::new("x"), good.clone()).unwrap();
+        let original = all_messages(&file).unwrap();
+        assert_eq!(original.len(), 33);
+        assert_eq!(file.summary.chunk_indexes.len(), 3);
+        let (mut errors, mut trials) = (0, 0);
+        for at in 0..good.len() {
+            for flip in [0x01u8, 0x80, 0xff] {
+                let mut bad = good.clone();
+                bad[at] ^= flip;
+                trials += 1;
+                // Any outcome but a panic or an abort (the test process would die), and
+                // nothing read that differs from what was written.
+                match LogFile::from_bytes(Path::new("x"), bad).and_then(|f| all_messages(&f)) {
+                    Err(_) => errors += 1,
+                    Ok(m) => assert!(m == original, "byte {at} ^ {flip:#x} read other messages"),
+                }
+            }
+        }
+        // Most damage is caught (zstd, the chunk CRCs, the record structure).
+        assert!(errors * 2 > trials, "{errors} errors in {trials} trials");
+    }
 }

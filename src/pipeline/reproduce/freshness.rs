@@ -1,0 +1,215 @@
+//! pipeline::reproduce::freshness: whether a step's outputs are current. An output is up to
+//! date when it reads back completely (every chunk, with its CRC, and the expected number of
+//! frames or episodes), its run record says complete, and it was made from the same values in
+//! the config sections it depends on ([`config_difference`]).
+
+use super::layout::AgentRun;
+use crate::agent::AgentKind;
+use crate::config::Config;
+use crate::log::LogFile;
+use crate::provenance::{Output, RunRecord};
+use std::path::Path;
+
+/// Sections the frames depend on (besides `seed`).
+pub const FRAMES_SECTIONS: &[&str] = &["arm", "sim", "collect", "render"];
+/// Sections the SFA model depends on (besides `seed` and the frames themselves).
+pub const SFA_SECTIONS: &[&str] = &["arm", "sim", "collect", "render", "sfa"];
+/// Sections an icac or cacla run depends on (besides its seed and the SFA model itself).
+pub const AGENT_SECTIONS: &[&str] = &["arm", "sim", "collect", "render", "sfa", "task", "agent"];
+/// Sections a random run depends on (besides its seed): it never sees the features.
+pub const RANDOM_SECTIONS: &[&str] = &["arm", "sim", "render", "task", "agent"];
+
+fn parse_table(text: &str) -> Result<toml::Table, String> {
+    toml::from_str::<toml::Table>(text).map_err(|e| e.to_string().trim_end().to_string())
+}
+
+fn section(t: &toml::Table, name: &str) -> Option<toml::Value> {
+    let mut v = t.get(name).cloned();
+    if name == "collect" {
+        // Only the held-out walk reads it, and as its `steps`.
+        if let Some(toml::Value::Table(c)) = v.as_mut() {
+            c.remove("heldout_steps");
+        }
+    }
+    v
+}
+
+/// Compares the config an output recorded (`recorded`, TOML) with `expected` on `seed` and
+/// `sections`. `None` when they agree; otherwise says what differs.
+pub fn config_difference(recorded: &str, expected: &Config, sections: &[&str]) -> Option<String> {
+    let rec = match parse_table(recorded) {
+        Ok(t) => t,
+        Err(e) => return Some(format!("its recorded config is unreadable: {e}")),
+    };
+    let exp = parse_table(&expected.to_toml()).expect("a config's own TOML parses");
+    if rec.get("seed") != exp.get("seed") {
+        return Some(format!(
+            "it was made with seed {}, now {}",
+            rec.get("seed")
+                .map_or("(none)".to_string(), |v| v.to_string()),
+            expected.seed
+        ));
+    }
+    let changed: Vec<String> = sections
+        .iter()
+        .filter(|s| section(&rec, s) != section(&exp, s))
+        .map(|s| format!("[{s}]"))
+        .collect();
+    if changed.is_empty() {
+        None
+    } else {
+        Some(format!("{} changed", changed.join(", ")))
+    }
+}
+
+/// Whether a step's outputs are current.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Freshness {
+    /// Present, complete, made from the same values: skip the step.
+    UpToDate,
+    /// Present and current but incomplete, with a checkpoint: continue with `--resume`.
+    Resume(String),
+    /// Missing or stale: (re)make it; says why.
+    Stale(String),
+}
+
+/// Opens a log and reads its run record; `Err` is the freshness to report.
+fn open_log(path: &Path) -> Result<(LogFile, RunRecord), Freshness> {
+    if !path.exists() {
+        return Err(Freshness::Stale("not there yet".into()));
+    }
+    LogFile::open(path)
+        .and_then(|f| f.record().map(|r| (f, r)))
+        .map_err(|e| Freshness::Stale(format!("unreadable ({e})")))
+}
+
+/// `UpToDate` when every chunk of `file` reads (CRCs checked) and `topic` holds `expected`
+/// messages: a complete record alone is never enough.
+fn reads_completely(file: &LogFile, topic: &str, expected: u64) -> Freshness {
+    match file.read_all_counting(topic) {
+        Err(e) => Freshness::Stale(format!("it does not read completely ({e})")),
+        Ok(n) if n != expected => Freshness::Stale(format!(
+            "it holds {n} messages on {topic}, expected {expected}"
+        )),
+        Ok(_) => Freshness::UpToDate,
+    }
+}
+
+/// Checks a frames file against the config it should have been made with (for the held-out
+/// frames pass [`super::heldout_config`]).
+pub fn frames_freshness(path: &Path, expected: &Config) -> Freshness {
+    let (file, record) = match open_log(path) {
+        Ok(x) => x,
+        Err(f) => return f,
+    };
+    let Output::Frames(frames) = &record.output else {
+        return Freshness::Stale(format!("it is {}", record.output.describe()));
+    };
+    if !record.complete {
+        return Freshness::Stale("it is from an interrupted collect".into());
+    }
+    if let Some(d) = config_difference(&record.provenance.config, expected, FRAMES_SECTIONS) {
+        return Freshness::Stale(d);
+    }
+    let steps = expected.collect.steps as u64;
+    if frames.frames != steps {
+        return Freshness::Stale(format!(
+            "its record says {} frames, expected {steps}",
+            frames.frames
+        ));
+    }
+    reads_completely(&file, crate::log::TOPIC_IMAGE, steps)
+}
+
+/// Checks the SFA model (and its report) against the config and the training frames.
+pub fn sfa_freshness(model: &Path, frames: &Path, cfg: &Config) -> Freshness {
+    if !model.exists() {
+        return Freshness::Stale("not there yet".into());
+    }
+    if !crate::pipeline::train_sfa::report_path(model).exists() {
+        return Freshness::Stale("its report is missing".into());
+    }
+    let record = match crate::sfa::SfaNetwork::load(model)
+        .map_err(|e| e.to_string())
+        .and_then(|(_, m)| RunRecord::from_json(&m).map_err(|e| e.to_string()))
+    {
+        Ok(r) => r,
+        Err(e) => return Freshness::Stale(format!("unreadable ({e})")),
+    };
+    let Output::SfaModel(sfa) = &record.output else {
+        return Freshness::Stale(format!("it is {}", record.output.describe()));
+    };
+    if let Some(d) = config_difference(&record.provenance.config, cfg, SFA_SECTIONS) {
+        return Freshness::Stale(d);
+    }
+    let frames_hash = open_log(frames).ok().map(|(_, r)| r.provenance.config_hash);
+    if frames_hash.as_ref() != Some(&sfa.frames_config_hash) {
+        return Freshness::Stale("it was trained on other frames".into());
+    }
+    Freshness::UpToDate
+}
+
+/// Checks one agent log. `model_hash` is the current SFA model's [`crate::provenance::file_hash`].
+pub fn agent_freshness(log: &Path, run: &AgentRun, cfg: &Config, model_hash: &str) -> Freshness {
+    let (file, record) = match open_log(log) {
+        Ok(x) => x,
+        Err(f) => return f,
+    };
+    let Some(meta) = record
+        .agent()
+        .filter(|m| m.agent == run.agent && m.reward == run.reward)
+    else {
+        return Freshness::Stale(format!("it is not a log of {} {}", run.agent, run.reward));
+    };
+    let mut expected = cfg.clone();
+    expected.seed = run.seed;
+    let sections = if run.agent == AgentKind::Random {
+        RANDOM_SECTIONS
+    } else {
+        AGENT_SECTIONS
+    };
+    if let Some(d) = config_difference(&record.provenance.config, &expected, sections) {
+        return Freshness::Stale(d);
+    }
+    if run.agent != AgentKind::Random && meta.sfa_model_hash.as_deref() != Some(model_hash) {
+        return Freshness::Stale("it was made with another SFA model".into());
+    }
+    if !record.complete {
+        return if crate::pipeline::train_agent::checkpoint_path(log).exists() {
+            Freshness::Resume("it was interrupted; its checkpoint is there".into())
+        } else {
+            Freshness::Stale("it was interrupted and has no checkpoint".into())
+        };
+    }
+    let episodes = cfg.agent.episodes as u64;
+    if meta.episodes != episodes {
+        return Freshness::Stale(format!(
+            "its record says {} episodes, expected {episodes}",
+            meta.episodes
+        ));
+    }
+    reads_completely(&file, crate::log::TOPIC_EPISODE, episodes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn difference_names_the_changed_section_only_when_relevant() {
+        let a = Config::default();
+        let mut b = a.clone();
+        b.agent.episodes = 7;
+        let rec = a.to_toml();
+        assert_eq!(config_difference(&rec, &b, FRAMES_SECTIONS), None);
+        let d = config_difference(&rec, &b, AGENT_SECTIONS).unwrap();
+        assert!(d.contains("[agent]"), "{d}");
+        let mut c = a.clone();
+        c.collect.heldout_steps = 5;
+        assert_eq!(config_difference(&rec, &c, FRAMES_SECTIONS), None);
+        c.seed = 3;
+        assert!(config_difference(&rec, &c, FRAMES_SECTIONS)
+            .unwrap()
+            .contains("seed"));
+    }
+}

@@ -1,0 +1,378 @@
+//! reproduce: the whole experiment of the paper in one resumable command, and the same steps as
+//! shell lines (`plan`) for running them elsewhere.
+//!
+//! The steps, in order: collect the training frames (seed = the config's `seed`), collect the
+//! held-out frames (`collect.heldout_steps` steps, seed [`heldout_seed`]), train the SFA network
+//! on them, run every (agent, reward, seed) of `[reproduce]` (seeds `seed`, `seed + 1`, ...; at
+//! most `jobs` child processes of this binary at a time), and evaluate. Everything goes under one
+//! output folder ([`Layout`]).
+//!
+//! A step is skipped when its outputs exist, are complete and were made from the same values.
+//! Every output records the full effective config as TOML, so a step compares only the sections
+//! it depends on ([`config_difference`]): frames on `seed`, `[arm]`, `[sim]`, `[collect]` (less
+//! `heldout_steps`, which only the held-out walk reads, as its `steps`) and `[render]`; the SFA
+//! model on those plus `[sfa]` and the exact training frames (their config hash); an agent run on
+//! its seed, `[task]`, `[agent]` and (for icac and cacla) the exact SFA model (its file hash, which
+//! the log records). A stopped `reproduce` therefore picks up where it was, and a changed config
+//! reruns only what it affects. An agent log that is incomplete but otherwise current continues
+//! with `--resume` when its checkpoint exists.
+
+mod freshness;
+mod jobs;
+mod layout;
+mod plan;
+
+pub use freshness::{
+    agent_freshness, config_difference, frames_freshness, sfa_freshness, Freshness, AGENT_SECTIONS,
+    FRAMES_SECTIONS, RANDOM_SECTIONS, SFA_SECTIONS,
+};
+pub use layout::{agent_runs, heldout_config, heldout_seed, AgentRun, Layout};
+pub use plan::{plan, shell_quote, train_agent_args};
+
+use crate::config::Config;
+use anyhow::{bail, Context};
+use jobs::Job;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+/// How `reproduce` runs.
+#[derive(Clone, Debug)]
+pub struct ReproduceOptions {
+    /// The output folder.
+    pub out: PathBuf,
+    /// At most this many agent runs at a time (child processes).
+    pub jobs: usize,
+    /// The `sfa-icac` binary the agent runs are started with.
+    pub exe: PathBuf,
+    /// The command line, for the record.
+    pub command: String,
+}
+
+/// What one stage did.
+#[derive(Clone, Debug)]
+pub struct StageOutcome {
+    /// "collect", "collect-heldout", "train-sfa", "train-agent" or "eval".
+    pub stage: &'static str,
+    /// Whether all its work was skipped (outputs up to date).
+    pub skipped: bool,
+    /// One line for a person.
+    pub detail: String,
+}
+
+/// What [`reproduce`] did.
+#[derive(Clone, Debug)]
+pub struct ReproduceSummary {
+    /// Each stage in order (fewer when interrupted).
+    pub stages: Vec<StageOutcome>,
+    /// The report folder.
+    pub report: PathBuf,
+    /// Table 1 as Markdown (when eval was reached).
+    pub markdown: Option<String>,
+    /// False when interrupted before the end.
+    pub complete: bool,
+}
+
+impl ReproduceSummary {
+    /// Whether every stage was skipped (nothing was out of date).
+    pub fn all_skipped(&self) -> bool {
+        self.complete && self.stages.iter().all(|s| s.skipped)
+    }
+}
+
+/// Writes `text` to `path` atomically ([`crate::store`]) unless it already holds exactly that.
+fn write_if_changed(path: &Path, text: &str) -> anyhow::Result<()> {
+    if std::fs::read_to_string(path).ok().as_deref() == Some(text) {
+        return Ok(());
+    }
+    crate::store::write(path, text.as_bytes())
+        .with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// What the report is made from: every agent log's name, size and modification time.
+fn report_inputs(layout: &Layout, runs: &[AgentRun]) -> String {
+    let mut s = format!("sfa-icac {}\n", crate::provenance::CRATE_VERSION);
+    for r in runs {
+        let p = layout.agent_log(r);
+        let (len, mtime) = std::fs::metadata(&p)
+            .map(|m| {
+                let t = m
+                    .modified()
+                    .ok()
+                    .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+                    .map_or(0, |d| d.as_nanos());
+                (m.len(), t)
+            })
+            .unwrap_or((0, 0));
+        s.push_str(&format!("{} {len} {mtime}\n", p.display()));
+    }
+    s
+}
+
+fn stage_bar(multi: &indicatif::MultiProgress, len: u64, what: &str) -> indicatif::ProgressBar {
+    let pb = multi.add(indicatif::ProgressBar::new(len));
+    pb.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{prefix:>15} [{elapsed_precise}] {wide_bar} {pos}/{len} {msg}",
+        )
+        .expect("valid template"),
+    );
+    pb.set_prefix(what.to_string());
+    pb
+}
+
+/// Tells a person what a stage did and keeps it in the summary.
+fn record(
+    summary: &mut ReproduceSummary,
+    say: &mut dyn FnMut(&str),
+    stage: &'static str,
+    skipped: bool,
+    detail: String,
+) {
+    say(&format!("{stage}: {detail}"));
+    summary.stages.push(StageOutcome {
+        stage,
+        skipped,
+        detail,
+    });
+}
+
+/// Runs the whole pipeline under `opts.out` (see the module doc). `interrupt` is polled between
+/// and inside steps: when set, the current step closes its output as incomplete and nothing new
+/// starts. `say` receives one line per stage for a person (print it with
+/// `multi.suspend` so that it does not tear the bars).
+pub fn reproduce(
+    cfg: &Config,
+    opts: &ReproduceOptions,
+    interrupt: &AtomicBool,
+    multi: &indicatif::MultiProgress,
+    say: &mut dyn FnMut(&str),
+) -> anyhow::Result<ReproduceSummary> {
+    let layout = Layout::new(&opts.out);
+    std::fs::create_dir_all(&opts.out)
+        .with_context(|| format!("cannot create {}", opts.out.display()))?;
+    // One reproduce per folder at a time: a second would write the same files.
+    let _lock = crate::store::FolderLock::acquire(&opts.out)?;
+    write_if_changed(&layout.config(), &cfg.to_toml())?;
+    let mut summary = ReproduceSummary {
+        stages: Vec::new(),
+        report: layout.report(),
+        markdown: None,
+        complete: false,
+    };
+    // 1-2. Frames.
+    let mut renderer: Option<crate::render::Renderer> = None;
+    let mut frames_remade = false;
+    for (stage, c, path) in [
+        ("collect", cfg.clone(), layout.frames()),
+        ("collect-heldout", heldout_config(cfg), layout.heldout()),
+    ] {
+        let pb = stage_bar(multi, c.collect.steps as u64, stage);
+        match frames_freshness(&path, &c) {
+            Freshness::UpToDate => {
+                pb.finish_with_message("skipped");
+                record(
+                    &mut summary,
+                    say,
+                    stage,
+                    true,
+                    format!("skipped (up to date: {})", path.display()),
+                );
+            }
+            Freshness::Stale(why) | Freshness::Resume(why) => {
+                if renderer.is_none() {
+                    renderer = Some(crate::render::Renderer::new(&cfg.render)?);
+                }
+                let r = renderer.as_mut().expect("just made");
+                let s =
+                    crate::pipeline::collect::collect(&c, &path, r, &opts.command, interrupt, &pb)
+                        .with_context(|| format!("{stage} -> {}", path.display()))?;
+                pb.finish_with_message("done");
+                frames_remade = true;
+                if !s.complete {
+                    say(&format!("{stage}: interrupted ({} frames)", s.frames));
+                    return Ok(summary);
+                }
+                record(
+                    &mut summary,
+                    say,
+                    stage,
+                    false,
+                    format!(
+                        "ran ({why}): {} frames in {:.1} s -> {}",
+                        s.frames,
+                        s.seconds,
+                        path.display()
+                    ),
+                );
+            }
+        }
+    }
+    drop(renderer);
+
+    // 3. SFA.
+    let pb = stage_bar(multi, 1, "train-sfa");
+    let sfa_state = if frames_remade {
+        Freshness::Stale("its frames were just remade".into())
+    } else {
+        sfa_freshness(&layout.model(), &layout.frames(), cfg)
+    };
+    match sfa_state {
+        Freshness::UpToDate => {
+            pb.finish_with_message("skipped");
+            record(
+                &mut summary,
+                say,
+                "train-sfa",
+                true,
+                format!("skipped (up to date: {})", layout.model().display()),
+            );
+        }
+        Freshness::Stale(why) | Freshness::Resume(why) => {
+            pb.set_message("training");
+            pb.enable_steady_tick(Duration::from_millis(500));
+            let o = crate::pipeline::train_sfa::train_sfa(
+                cfg,
+                &layout.frames(),
+                Some(&layout.heldout()),
+                &layout.model(),
+                &opts.command,
+                interrupt,
+            );
+            if let Err(e) = &o {
+                if matches!(e.downcast_ref(), Some(crate::sfa::SfaError::Interrupted)) {
+                    pb.abandon_with_message("interrupted");
+                    say("train-sfa: interrupted (nothing written; it starts over on a rerun)");
+                    summary.complete = false;
+                    return Ok(summary);
+                }
+            }
+            let o = o?;
+            pb.set_position(1);
+            pb.finish_with_message("done");
+            record(
+                &mut summary,
+                say,
+                "train-sfa",
+                false,
+                format!(
+                    "ran ({why}): {:.1} s -> {} and {}",
+                    o.report.seconds,
+                    layout.model().display(),
+                    o.report_path.display()
+                ),
+            );
+        }
+    }
+    if interrupt.load(Ordering::SeqCst) {
+        return Ok(summary);
+    }
+
+    // 4. Agent runs, as child processes.
+    let runs = agent_runs(cfg);
+    let model_hash = crate::provenance::file_hash(&layout.model())?;
+    let pb = stage_bar(multi, runs.len() as u64, "train-agent");
+    let mut pending = Vec::new();
+    let mut up_to_date = 0usize;
+    for run in &runs {
+        match agent_freshness(&layout.agent_log(run), run, cfg, &model_hash) {
+            Freshness::UpToDate => up_to_date += 1,
+            Freshness::Resume(why) => pending.push(Job {
+                run: *run,
+                resume: true,
+                why,
+            }),
+            Freshness::Stale(why) => pending.push(Job {
+                run: *run,
+                resume: false,
+                why,
+            }),
+        }
+    }
+    pb.set_position(up_to_date as u64);
+    if !pending.is_empty() {
+        std::fs::create_dir_all(layout.agents())
+            .with_context(|| format!("cannot create {}", layout.agents().display()))?;
+    }
+    let to_run = pending.len();
+    let failed = jobs::run_jobs(pending, &layout, opts, interrupt, &pb, say)?.failed;
+    pb.finish_with_message("done");
+    if !failed.is_empty() {
+        bail!(
+            "{} of {} agent runs failed: {}",
+            failed.len(),
+            to_run,
+            failed.join("; ")
+        );
+    }
+    if interrupt.load(Ordering::SeqCst) {
+        say("train-agent: interrupted; run reproduce again to continue");
+        return Ok(summary);
+    }
+    record(
+        &mut summary,
+        say,
+        "train-agent",
+        to_run == 0,
+        if to_run == 0 {
+            format!("skipped (all {} runs up to date)", runs.len())
+        } else {
+            format!(
+                "ran {to_run} of {} runs ({up_to_date} up to date) -> {}",
+                runs.len(),
+                layout.agents().display()
+            )
+        },
+    );
+
+    // 5. Eval.
+    let pb = stage_bar(multi, 1, "eval");
+    let inputs = report_inputs(&layout, &runs);
+    let table = layout.report().join("table1.md");
+    let stamp_ok = std::fs::read_to_string(layout.report_stamp())
+        .ok()
+        .as_deref()
+        == Some(inputs.as_str());
+    if stamp_ok && table.exists() {
+        pb.finish_with_message("skipped");
+        summary.markdown = std::fs::read_to_string(&table).ok();
+        record(
+            &mut summary,
+            say,
+            "eval",
+            true,
+            format!("skipped (up to date: {})", layout.report().display()),
+        );
+    } else {
+        let s = crate::eval::run_eval(
+            &layout.agents(),
+            &layout.report(),
+            &crate::eval::EvalOptions::default(),
+        )
+        .with_context(|| format!("eval of {}", layout.agents().display()))?;
+        write_if_changed(&layout.report_stamp(), &inputs)?;
+        pb.set_position(1);
+        pb.finish_with_message("done");
+        let used: usize = s.runs_used.values().map(Vec::len).sum();
+        for l in &s.left_out {
+            say(&format!(
+                "eval: left out {}: {}",
+                l.path.display(),
+                l.reason
+            ));
+        }
+        summary.markdown = Some(s.markdown);
+        record(
+            &mut summary,
+            say,
+            "eval",
+            false,
+            format!(
+                "ran: {used} runs used -> {}",
+                layout.report().join("index.html").display()
+            ),
+        );
+    }
+    summary.complete = true;
+    Ok(summary)
+}

@@ -1,0 +1,162 @@
+//! pipeline::reproduce::plan: the steps of `reproduce` as shell lines (`sfa-icac plan`), each
+//! runnable as it is elsewhere (GNU parallel, Slurm), with outputs exactly what `reproduce` makes.
+
+use super::layout::{agent_runs, heldout_config, AgentRun, Layout};
+use crate::config::Config;
+use std::path::Path;
+
+/// Quotes a word for a POSIX shell when it needs it.
+pub fn shell_quote(s: &str) -> String {
+    let safe = !s.is_empty()
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_./=:,+@%".contains(c));
+    if safe {
+        s.to_string()
+    } else {
+        format!("'{}'", s.replace('\'', r"'\''"))
+    }
+}
+
+fn join_words(words: &[String]) -> String {
+    words
+        .iter()
+        .map(|w| shell_quote(w))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+fn path_str(p: &Path) -> String {
+    p.display().to_string()
+}
+
+/// The arguments (after the binary) of one agent run's `train-agent` command.
+pub fn train_agent_args(
+    config: Option<&Path>,
+    layout: &Layout,
+    run: &AgentRun,
+    resume: bool,
+) -> Vec<String> {
+    let mut a = vec!["train-agent".to_string()];
+    if let Some(c) = config {
+        a.extend(["--config".into(), path_str(c)]);
+    }
+    a.extend([
+        "--seed".into(),
+        run.seed.to_string(),
+        "--agent".into(),
+        run.agent.to_string(),
+        "--reward".into(),
+        run.reward.to_string(),
+        "--sfa".into(),
+        path_str(&layout.model()),
+        "--out".into(),
+        path_str(&layout.agent_log(run)),
+    ]);
+    if resume {
+        a.push("--resume".into());
+    }
+    a
+}
+
+/// One shell command per step, in order: collect, collect held-out, train-sfa, one `train-agent`
+/// per run, eval. `exe` is the binary; `config` the config file (`None`: the built-in default).
+/// `overrides` are the `--set KEY=VALUE` arguments, repeated on every line that reads the
+/// config. Each line passes `--seed` explicitly, so the lines are exactly what `reproduce` runs.
+pub fn plan(
+    cfg: &Config,
+    config: Option<&Path>,
+    overrides: &[String],
+    out: &Path,
+    exe: &str,
+) -> Vec<String> {
+    let layout = Layout::new(out);
+    let exe = exe.to_string();
+    let sets: Vec<String> = overrides
+        .iter()
+        .flat_map(|o| ["--set".to_string(), o.clone()])
+        .collect();
+    let mut conf: Vec<String> = config
+        .map(|c| vec!["--config".to_string(), path_str(c)])
+        .unwrap_or_default();
+    conf.extend(sets.iter().cloned());
+    let with = |words: Vec<String>| {
+        let mut w = vec![exe.clone()];
+        w.extend(words);
+        join_words(&w)
+    };
+    let mut lines = Vec::new();
+    for (c, path) in [
+        (cfg.clone(), layout.frames()),
+        (heldout_config(cfg), layout.heldout()),
+    ] {
+        let mut w = vec!["collect".to_string()];
+        w.extend(conf.iter().cloned());
+        w.extend([
+            "--seed".into(),
+            c.seed.to_string(),
+            "--steps".into(),
+            c.collect.steps.to_string(),
+            "--out".into(),
+            path_str(&path),
+        ]);
+        lines.push(with(w));
+    }
+    let mut w = vec!["train-sfa".to_string()];
+    w.extend(conf.iter().cloned());
+    w.extend([
+        "--seed".into(),
+        cfg.seed.to_string(),
+        "--frames".into(),
+        path_str(&layout.frames()),
+        "--heldout".into(),
+        path_str(&layout.heldout()),
+        "--out".into(),
+        path_str(&layout.model()),
+    ]);
+    lines.push(with(w));
+    for run in agent_runs(cfg) {
+        let mut w = train_agent_args(config, &layout, &run, false);
+        w.extend(sets.iter().cloned());
+        lines.push(with(w));
+    }
+    lines.push(with(vec![
+        "eval".into(),
+        "--runs".into(),
+        path_str(&layout.agents()),
+        "--out".into(),
+        path_str(&layout.report()),
+    ]));
+    lines
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pipeline::reproduce::heldout_seed;
+
+    #[test]
+    fn plan_has_one_line_per_step() {
+        let cfg = Config::default();
+        let lines = plan(&cfg, None, &[], Path::new("runs x"), "sfa-icac");
+        assert_eq!(lines.len(), 3 + 60 + 1);
+        assert!(lines[3].contains("'runs x/sfa.model'"), "{}", lines[3]);
+        assert!(lines[1].contains(&format!("--seed {}", heldout_seed(0))));
+        // --set overrides travel with every line that reads the config (all but eval)
+        let sets = ["agent.cacla.sigma=0.5".to_string()];
+        let lines = plan(&cfg, None, &sets, Path::new("runs"), "sfa-icac");
+        let (last, steps) = lines.split_last().unwrap();
+        for l in steps {
+            assert!(l.contains("--set agent.cacla.sigma=0.5"), "{l}");
+        }
+        assert!(
+            last.starts_with("sfa-icac eval") && !last.contains("--set"),
+            "{last}"
+        );
+    }
+
+    #[test]
+    fn quoting() {
+        assert_eq!(shell_quote("a/b.mcap"), "a/b.mcap");
+        assert_eq!(shell_quote("it's"), r"'it'\''s'");
+    }
+}
