@@ -1,17 +1,10 @@
 //! Checkpoints: any `Serialize` agent state to a compact, checksummed file, and back.
 //!
-//! # File format (all integers little-endian)
-//! ```text
-//! offset  size  content
-//! 0       8     magic  b"SFAICKP1"
-//! 8       4     format version (u32, currently 1)
-//! 12      8     J = length of the JSON part (u64)
-//! 20      8     B = length of the binary part (u64)
-//! 28      J     JSON (serde_json) of the state; big f32 arrays appear as
-//!               {"blob_offset": o, "blob_len": n} references into the binary part
-//! 28+J    B     binary part: the f32 arrays, little-endian, back to back
-//! 28+J+B  8     FNV-1a 64 checksum of bytes [0, 28+J+B)
-//! ```
+//! # File format
+//! A [`crate::store::container`] (magic `SFAICKP1`, version 2): the header is the JSON (serde_json) of the
+//! state, in which big f32 arrays appear as `{"blob_offset": o, "blob_len": n}` references into
+//! the payload, which holds those arrays little-endian, back to back.
+//!
 //! Every `Vec<f32>` field marked `#[serde(with = "f32_blob")]` (network parameters, ITM
 //! weights, replay storage, error windows) goes to the binary part, so f32 values (NaN
 //! included) round-trip bit-exactly and a full replay buffer (1M x 43 floats) costs 172 MB
@@ -21,9 +14,9 @@
 //! The RNGs (`ChaCha8Rng`, rand_chacha's `serde` feature) store seed, stream and word
 //! position, so a resumed run draws exactly the numbers an uninterrupted run would.
 //!
-//! Loading checks magic, version, lengths against the file size and the checksum before
-//! parsing, and blob references against the binary part, so a corrupt file gives
-//! [`AgentError::CorruptCheckpoint`], never a panic.
+//! Loading checks the container (magic, version, lengths, SHA-256) before parsing, and blob
+//! references against the payload, so a corrupt file gives [`AgentError::CorruptCheckpoint`],
+//! never a panic.
 
 use std::cell::RefCell;
 use std::fs;
@@ -33,10 +26,15 @@ use serde::de::DeserializeOwned;
 use serde::Serialize;
 
 use super::AgentError;
+use crate::store::container::{self, Kind};
 
-const MAGIC: &[u8; 8] = b"SFAICKP1";
-const VERSION: u32 = 1;
-const HEADER: usize = 8 + 4 + 8 + 8;
+/// The checkpoint container: version 2 is the shared container (version 1 had its own layout
+/// and an FNV-1a checksum).
+const KIND: Kind = Kind {
+    magic: b"SFAICKP1",
+    version: 2,
+    what: "an sfa-icac agent checkpoint",
+};
 
 thread_local! {
     /// Binary part being written by the current `save_checkpoint` on this thread.
@@ -45,33 +43,13 @@ thread_local! {
     static BLOB_IN: RefCell<Option<Vec<u8>>> = const { RefCell::new(None) };
 }
 
-/// FNV-1a 64-bit hash (simple, dependency-free
-/// corruption check; not cryptographic).
-fn fnv1a64(bytes: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for &b in bytes {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    h
-}
-
 /// Serialises `state` into checkpoint bytes (see the module docs for the format).
 pub fn to_checkpoint_bytes<T: Serialize>(state: &T) -> Result<Vec<u8>, AgentError> {
     BLOB_OUT.with(|b| *b.borrow_mut() = Some(Vec::new()));
     let json = serde_json::to_vec(state);
     let blob = BLOB_OUT.with(|b| b.borrow_mut().take()).unwrap_or_default();
     let json = json?;
-    let mut out = Vec::with_capacity(HEADER + json.len() + blob.len() + 8);
-    out.extend_from_slice(MAGIC);
-    out.extend_from_slice(&VERSION.to_le_bytes());
-    out.extend_from_slice(&(json.len() as u64).to_le_bytes());
-    out.extend_from_slice(&(blob.len() as u64).to_le_bytes());
-    out.extend_from_slice(&json);
-    out.extend_from_slice(&blob);
-    let sum = fnv1a64(&out);
-    out.extend_from_slice(&sum.to_le_bytes());
-    Ok(out)
+    Ok(container::encode(&KIND, &json, &blob))
 }
 
 /// Parses checkpoint bytes; `path` is only used in error messages.
@@ -83,48 +61,9 @@ pub fn from_checkpoint_bytes<T: DeserializeOwned>(
         path: path.to_path_buf(),
         reason,
     };
-    if bytes.len() < HEADER + 8 {
-        return Err(corrupt(format!(
-            "file has {} bytes, shorter than the {}-byte header",
-            bytes.len(),
-            HEADER + 8
-        )));
-    }
-    if &bytes[..8] != MAGIC {
-        return Err(corrupt(
-            "bad magic: not an sfa-icac agent checkpoint".into(),
-        ));
-    }
-    let u64_at = |o: usize| u64::from_le_bytes(bytes[o..o + 8].try_into().expect("8 bytes"));
-    let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
-    if version != VERSION {
-        return Err(corrupt(format!(
-            "format version {version}, this build reads version {VERSION}"
-        )));
-    }
-    let (json_len, blob_len) = (u64_at(12), u64_at(20));
-    let expected = (HEADER as u64)
-        .checked_add(json_len)
-        .and_then(|v| v.checked_add(blob_len))
-        .and_then(|v| v.checked_add(8));
-    if expected != Some(bytes.len() as u64) {
-        return Err(corrupt(format!(
-            "length mismatch: header announces {json_len} + {blob_len} payload bytes, file has {}",
-            bytes.len()
-        )));
-    }
-    let body = bytes.len() - 8;
-    let stored = u64_at(body);
-    let actual = fnv1a64(&bytes[..body]);
-    if stored != actual {
-        return Err(corrupt(format!(
-            "checksum mismatch (stored {stored:#018x}, computed {actual:#018x})"
-        )));
-    }
-    let json_end = HEADER + json_len as usize;
-    let json = &bytes[HEADER..json_end];
-    BLOB_IN.with(|b| *b.borrow_mut() = Some(bytes[json_end..body].to_vec()));
-    let parsed = serde_json::from_slice(json);
+    let parts = container::decode(&KIND, bytes).map_err(|e| corrupt(e.to_string()))?;
+    BLOB_IN.with(|b| *b.borrow_mut() = Some(parts.payload.to_vec()));
+    let parsed = serde_json::from_slice(parts.header);
     BLOB_IN.with(|b| *b.borrow_mut() = None);
     parsed.map_err(|e| corrupt(format!("cannot decode state: {e}")))
 }

@@ -388,11 +388,7 @@ enum Stop {
 /// written, checking every chunk's CRC and refusing records longer than
 /// [`RECORD_LENGTH_LIMIT`]. `unfinished`: the file may end without its summary and end magic
 /// (a writer stopped hard). Returns the number of messages.
-fn scan_messages(
-    bytes: &[u8],
-    unfinished: bool,
-    f: &mut OnMessage<'_>,
-) -> Result<u64, Stop> {
+fn scan_messages(bytes: &[u8], unfinished: bool, f: &mut OnMessage<'_>) -> Result<u64, Stop> {
     use mcap::records::Record;
     use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
     let mut reader = LinearReader::new_with_options(

@@ -1,9 +1,7 @@
 //! The versioned SFA model file: [`SfaNetwork::save`] and [`SfaNetwork::load`].
 //!
-//! Layout (all integers little-endian):
-//! `MAGIC (8 bytes) | version u32 | header_len u64 | header (JSON) | payload_len u64 |
-//!  payload (f32 LE weights) | SHA-256 of everything before it (32 bytes)`.
-//! The JSON header holds the [`SfaConfig`] used (hence the geometry), the derived geometry (a
+//! A [`crate::store::container`] ([`MAGIC`], [`FORMAT_VERSION`]; version 1 had its own
+//! layout). The JSON header holds the [`SfaConfig`] used (hence the geometry), the derived geometry (a
 //! cross-check), the caller's metadata and the payload size. The payload holds, per layer and
 //! distinct node, `stage1.w` (column-major), `stage1.b`, `stage2.w`, `stage2.b`.
 
@@ -12,18 +10,24 @@ use std::path::Path;
 
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
 
 use crate::sfa::config::{LayerGeom, SfaConfig};
 use crate::sfa::linear::LinearSfa;
 use crate::sfa::network::SfaNetwork;
 use crate::sfa::node::SfaNode;
 use crate::sfa::SfaError;
+use crate::store::container::{self, ContainerError, Kind};
 
 /// Magic bytes at the start of every model file.
 pub const MAGIC: &[u8; 8] = b"SFAICAC\x01";
-/// Format version written and accepted by this build.
-pub const FORMAT_VERSION: u32 = 1;
+/// Format version written and accepted by this build (2: the shared container).
+pub const FORMAT_VERSION: u32 = 2;
+
+const KIND: Kind = Kind {
+    magic: MAGIC,
+    version: FORMAT_VERSION,
+    what: "an sfa-icac SFA model",
+};
 
 #[derive(Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -69,16 +73,7 @@ impl SfaNetwork {
                 }
             }
         }
-        let mut buf = Vec::with_capacity(hj.len() + payload.len() + 64);
-        buf.extend_from_slice(MAGIC);
-        buf.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
-        buf.extend_from_slice(&(hj.len() as u64).to_le_bytes());
-        buf.extend_from_slice(&hj);
-        buf.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-        buf.extend_from_slice(&payload);
-        let sum = Sha256::digest(&buf);
-        buf.extend_from_slice(&sum);
-
+        let buf = container::encode(&KIND, &hj, &payload);
         crate::store::write(path, &buf).map_err(|e| SfaError::FileIo {
             path: path.to_path_buf(),
             source: e,
@@ -103,60 +98,20 @@ impl SfaNetwork {
         let p = || path.to_path_buf();
         let trunc = |detail: String| SfaError::Truncated { path: p(), detail };
         let corrupt = |detail: String| SfaError::Corrupt { path: p(), detail };
-        let len = bytes.len();
-        if len < MAGIC.len() || &bytes[..MAGIC.len()] != MAGIC {
-            if len < MAGIC.len() && bytes == &MAGIC[..len] {
-                return Err(trunc(format!("{len} bytes, shorter than the magic bytes")));
-            }
-            return Err(SfaError::NotAModel {
+        let parts = container::decode(&KIND, bytes).map_err(|e| match e {
+            ContainerError::NotThisKind { expected, .. } => SfaError::NotAModel {
                 path: p(),
-                expected: String::from_utf8_lossy(MAGIC).into_owned(),
-            });
-        }
-        let rd_u32 = |o: usize| u32::from_le_bytes(bytes[o..o + 4].try_into().expect("4 bytes"));
-        let rd_u64 = |o: usize| u64::from_le_bytes(bytes[o..o + 8].try_into().expect("8 bytes"));
-        if len < 12 {
-            return Err(trunc(format!("{len} bytes, the format version is missing")));
-        }
-        let version = rd_u32(8);
-        if version != FORMAT_VERSION {
-            return Err(SfaError::Version {
+                expected,
+            },
+            ContainerError::Truncated(detail) => trunc(detail),
+            ContainerError::Version { found, expected } => SfaError::Version {
                 path: p(),
-                found: version,
-                expected: FORMAT_VERSION,
-            });
-        }
-        if len < 20 {
-            return Err(trunc(format!("{len} bytes, the header length is missing")));
-        }
-        let hl = rd_u64(12) as usize;
-        let h_end = 20usize.saturating_add(hl);
-        if h_end.saturating_add(8) > len {
-            return Err(trunc(format!(
-                "header of {hl} bytes (+ payload length) ends past the end of the {len}-byte file"
-            )));
-        }
-        let pl = rd_u64(h_end) as usize;
-        let total = h_end
-            .saturating_add(8)
-            .saturating_add(pl)
-            .saturating_add(32);
-        if len < total {
-            return Err(trunc(format!(
-                "file has {len} bytes, its header and payload sizes need {total}"
-            )));
-        }
-        if len > total {
-            return Err(corrupt(format!(
-                "{} trailing bytes after the checksum",
-                len - total
-            )));
-        }
-        let sum = Sha256::digest(&bytes[..total - 32]);
-        if sum.as_slice() != &bytes[total - 32..] {
-            return Err(corrupt("SHA-256 checksum mismatch".into()));
-        }
-        let header: Header = serde_json::from_slice(&bytes[20..h_end])
+                found,
+                expected,
+            },
+            ContainerError::Corrupt(detail) => corrupt(detail),
+        })?;
+        let header: Header = serde_json::from_slice(parts.header)
             .map_err(|e| corrupt(format!("header JSON: {e}")))?;
         header
             .config
@@ -169,13 +124,14 @@ impl SfaNetwork {
             ));
         }
         let nf = payload_floats(&geom);
+        let pl = parts.payload.len();
         if header.payload_floats as usize != nf || pl != nf * 4 {
             return Err(corrupt(format!(
                 "payload has {pl} bytes ({} floats declared), the geometry needs {nf} floats",
                 header.payload_floats
             )));
         }
-        let payload = &bytes[h_end + 8..h_end + 8 + pl];
+        let payload = parts.payload;
         let mut off = 0usize;
         let mut take = |n: usize| -> Vec<f32> {
             let v = payload[off * 4..(off + n) * 4]

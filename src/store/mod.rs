@@ -4,7 +4,10 @@
 //! folder synced. So a reader never sees a half-written file under a final name, and a renamed
 //! file survives a power cut. A temporary file that is not committed (an error, a panic, an
 //! early return) is removed when it is dropped; only a hard stop (SIGKILL, power loss) leaves
-//! one behind, and every reader skips hidden names.
+//! one behind, and every reader skips hidden names. Binary outputs (the SFA model, the agent
+//! checkpoint) share one checksummed format, [`container`].
+
+pub mod container;
 
 use std::fs::File;
 use std::io::{self, BufWriter, Seek, SeekFrom, Write};
