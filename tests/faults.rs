@@ -272,3 +272,87 @@ fn a_second_reproduce_on_the_same_folder_is_refused_and_names_the_first() {
     let again = run_ok(&mut reproduce(&out));
     assert!(again.contains("skipped"), "{again}");
 }
+
+/// The hidden temporary files beside `final_path` (`.NAME.XXXXXX.partial`).
+fn partials(final_path: &Path) -> Vec<std::path::PathBuf> {
+    let name = final_path
+        .file_name()
+        .unwrap()
+        .to_string_lossy()
+        .into_owned();
+    std::fs::read_dir(final_path.parent().unwrap())
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| {
+            let n = p.file_name().unwrap().to_string_lossy();
+            n.starts_with(&format!(".{name}.")) && n.ends_with(".partial")
+        })
+        .collect()
+}
+
+#[test]
+fn recover_makes_a_sigkilled_collect_readable_up_to_its_last_whole_chunk() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let collect = |steps: &str, out: &Path| {
+        let mut c = bin();
+        c.args(["collect", "--config"])
+            .arg(smoke_path())
+            .args(["--seed", "3", "--steps", steps, "--out"])
+            .arg(out);
+        c
+    };
+    // The reference: an uninterrupted walk (the first frames of a longer walk are the same).
+    let reference = dir.path().join("reference.mcap");
+    run_ok(&mut collect("4000", &reference));
+    let want = records(&reference);
+    // A long walk, killed once its unfinished file holds a few whole chunks.
+    let out = dir.path().join("frames.mcap");
+    let mut child = collect("1000000", &out)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let partial = loop {
+        if let Some(p) = partials(&out).pop() {
+            if std::fs::metadata(&p).map_or(0, |m| m.len()) > 250_000 {
+                break p;
+            }
+        }
+        assert!(child.try_wait().unwrap().is_none(), "collect ended early");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    };
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(!out.exists());
+    // The unfinished file does not open as a log ...
+    assert!(sfa_icac::log::LogFile::open(&partial).is_err());
+    // ... recover makes a closed copy of its whole chunks, named after the final name.
+    let o = run_ok(bin().arg("recover").arg(&partial));
+    let recovered = dir.path().join("frames.recovered.mcap");
+    assert!(
+        o.contains("recovered") && o.contains("/camera/image"),
+        "{o}"
+    );
+    let f = sfa_icac::log::LogFile::open(&recovered).expect("closed, with a summary");
+    assert!(
+        f.record().is_err(),
+        "a recovered file is never taken for a finished run"
+    );
+    let mut got = Vec::new();
+    f.for_each_message(|t, time, d| {
+        let v: serde_json::Value = serde_json::from_slice(d).unwrap();
+        got.push((t.to_string(), time, v.to_string()));
+        Ok(())
+    })
+    .unwrap();
+    assert!(got.len() > 100, "only {} messages recovered", got.len());
+    let n = got.len().min(want.len());
+    assert_eq!(
+        got[..n],
+        want[..n],
+        "recovered messages differ from the walk's"
+    );
+    // The partial file stays (it is the input); recover never writes over it.
+    assert!(partial.exists());
+}

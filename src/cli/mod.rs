@@ -4,6 +4,7 @@
 
 mod collect;
 mod eval;
+mod recover;
 mod render;
 mod reproduce;
 mod train_agent;
@@ -92,6 +93,9 @@ enum Command {
     /// Print the shell commands reproduce would run, one per step, to run them elsewhere (GNU
     /// parallel, Slurm).
     Plan(reproduce::PlanArgs),
+    /// Make what a hard stop (SIGKILL, power loss, a full disk) left of a log readable: the
+    /// whole chunks of its hidden .partial file, copied into a closed MCAP file.
+    Recover(recover::RecoverArgs),
 }
 
 /// Set by Ctrl-C, SIGTERM or SIGHUP (ctrlc's `termination` feature: a cluster's time limit
@@ -138,6 +142,7 @@ pub fn run() -> anyhow::Result<ExitCode> {
         Command::Eval(args) => eval::run(args),
         Command::Reproduce(args) => reproduce::run_reproduce(args),
         Command::Plan(args) => reproduce::run_plan(args),
+        Command::Recover(args) => recover::run(args),
     }
 }
 

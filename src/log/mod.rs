@@ -4,6 +4,9 @@
 //! files open in Foxglove), and the readers with clear errors for truncated or foreign files.
 
 pub mod messages;
+mod recover;
+
+pub use recover::{recover, Recovered};
 
 pub use messages::{ArmState, EpisodeRecord, RawImage, StepRecord, Timestamp};
 
@@ -13,6 +16,11 @@ use base64::Engine;
 use std::borrow::Cow;
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
+
+/// The name of the metadata record a writer puts at the start of a log: its provenance (as
+/// JSON under `provenance`), so that what a hard stop leaves still says how it was made
+/// ([`recover`]).
+pub const PROVENANCE_NAME: &str = "sfa-icac-provenance";
 
 /// The name of the metadata record every output carries.
 pub const METADATA_NAME: &str = "sfa-icac";
@@ -96,6 +104,17 @@ impl LogWriter {
             .chunk_size(Some(1 << 20))
             .library(format!("sfa-icac {}", provenance::CRATE_VERSION))
             .create(file)
+            .map_err(|source| LogError::Write {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        let mut writer = writer;
+        let json = serde_json::to_string(&provenance).expect("a provenance serialises");
+        writer
+            .write_metadata(&mcap::records::Metadata {
+                name: PROVENANCE_NAME.into(),
+                metadata: BTreeMap::from([("provenance".to_string(), json)]),
+            })
             .map_err(|source| LogError::Write {
                 path: path.to_path_buf(),
                 source,
@@ -385,23 +404,48 @@ enum Stop {
 }
 
 /// Calls `f(topic, log_time, data)` for every message of the MCAP file `bytes`, in the order
-/// written, checking every chunk's CRC and refusing records longer than
-/// [`RECORD_LENGTH_LIMIT`]. `unfinished`: the file may end without its summary and end magic
-/// (a writer stopped hard). Returns the number of messages.
+/// written ([`scan_records`]). Returns the number of messages.
 fn scan_messages(bytes: &[u8], unfinished: bool, f: &mut OnMessage<'_>) -> Result<u64, Stop> {
     use mcap::records::Record;
+    let mut topics: HashMap<u16, String> = HashMap::new();
+    let mut n = 0;
+    scan_records(bytes, unfinished, &mut |record| {
+        match record {
+            Record::Channel(c) => {
+                topics.insert(c.id, c.topic);
+            }
+            Record::Message { header, data } => {
+                let topic = topics.get(&header.channel_id).ok_or(Stop::Mcap(
+                    mcap::McapError::UnknownChannel(header.sequence, header.channel_id),
+                ))?;
+                f(topic, header.log_time, &data)?;
+                n += 1;
+            }
+            _ => {}
+        }
+        Ok(())
+    })?;
+    Ok(n)
+}
+
+/// Calls `f` for every record of the MCAP file `bytes` in the order written, the records inside
+/// chunks included (chunks themselves are not passed on), checking every chunk's CRC before
+/// any of its records is handed on and refusing records longer than [`RECORD_LENGTH_LIMIT`].
+/// `unfinished`: the file may end without its summary and end magic (a writer stopped hard).
+fn scan_records(
+    bytes: &[u8],
+    unfinished: bool,
+    f: &mut dyn FnMut(mcap::records::Record<'_>) -> Result<(), Stop>,
+) -> Result<(), Stop> {
     use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
             .with_validate_chunk_crcs(true)
-            // Whole chunks are checked before any of their messages is handed on.
             .with_prevalidate_chunk_crcs(true)
             .with_skip_end_magic(unfinished)
             .with_record_length_limit(RECORD_LENGTH_LIMIT),
     );
     let mut rest = bytes;
-    let mut topics: HashMap<u16, String> = HashMap::new();
-    let mut n = 0;
     while let Some(event) = reader.next_event() {
         match event.map_err(Stop::Mcap)? {
             LinearReadEvent::ReadRequest(need) => {
@@ -411,26 +455,11 @@ fn scan_messages(bytes: &[u8], unfinished: bool, f: &mut OnMessage<'_>) -> Resul
                 rest = &rest[len..];
             }
             LinearReadEvent::Record { data, opcode } => {
-                match mcap::parse_record(opcode, data).map_err(Stop::Mcap)? {
-                    Record::Channel(c) => {
-                        topics.insert(c.id, c.topic);
-                    }
-                    Record::Message { header, data } => {
-                        let topic = topics.get(&header.channel_id).ok_or_else(|| {
-                            Stop::Mcap(mcap::McapError::UnknownChannel(
-                                header.sequence,
-                                header.channel_id,
-                            ))
-                        })?;
-                        f(topic, header.log_time, &data)?;
-                        n += 1;
-                    }
-                    _ => {}
-                }
+                f(mcap::parse_record(opcode, data).map_err(Stop::Mcap)?)?;
             }
         }
     }
-    Ok(n)
+    Ok(())
 }
 
 /// The frames of a `collect` run.
