@@ -34,6 +34,13 @@ pub fn recover(input: &Path, out: &Path) -> Result<Recovered, LogError> {
         path: input.to_path_buf(),
         source,
     })?;
+    const MAGIC: &[u8] = b"\x89MCAP0\r\n";
+    if !bytes.starts_with(MAGIC) {
+        return Err(LogError::Content {
+            path: input.to_path_buf(),
+            message: "not an MCAP file (no MCAP magic at the start): nothing to recover".into(),
+        });
+    }
     let create = |source| LogError::Create {
         path: out.to_path_buf(),
         source,

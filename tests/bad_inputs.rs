@@ -1,0 +1,309 @@
+//! Bad input, tried on the real binary: every case must end with a clear error (exit 1, or 2
+//! for a command-line usage error), never a panic (exit 101), an abort (134) or a signal, and
+//! its message must name the offending flag, key, value or file. The count is what the issue's
+//! "bad inputs tried, panics" figure reports.
+
+use std::path::Path;
+
+mod common;
+use common::{bin, run_ok, smoke_path};
+
+/// One bad input: the arguments and what its message must contain.
+struct Case {
+    args: Vec<String>,
+    expect: String,
+}
+
+fn case(args: &[&str], expect: &str) -> Case {
+    Case {
+        args: args.iter().map(|s| s.to_string()).collect(),
+        expect: expect.to_string(),
+    }
+}
+
+/// `plan` reads and checks a config without doing any work: `--set` and `--config` cases go
+/// through it.
+fn set(kv: &str, expect: &str) -> Case {
+    case(&["plan", "--set", kv], expect)
+}
+
+fn all_cases(d: &Path) -> Vec<Case> {
+    let p = |name: &str| d.join(name).display().to_string();
+    let smoke = smoke_path().display().to_string();
+    let frames = p("frames.mcap");
+    let mut v = vec![
+        // The command line itself (clap).
+        case(&[], "Usage"),
+        case(&["fly"], "fly"),
+        case(&["collect", "--bogus"], "--bogus"),
+        case(&["train-agent", "--reward", "sparse"], "--agent"),
+        case(
+            &["train-agent", "--agent", "sac", "--reward", "sparse"],
+            "sac",
+        ),
+        case(
+            &["train-agent", "--agent", "icac", "--reward", "medium"],
+            "medium",
+        ),
+        case(
+            &[
+                "train-agent",
+                "--agent",
+                "icac",
+                "--reward",
+                "sparse",
+                "--observation",
+                "pixels",
+            ],
+            "pixels",
+        ),
+        case(&["collect", "--seed", "-1"], "-1"),
+        case(
+            &["collect", "--seed", "9223372036854775808"],
+            "9223372036854775808",
+        ),
+        case(
+            &["collect", "--seed", "18446744073709551616"],
+            "18446744073709551616",
+        ),
+        case(&["collect", "--seed", "abc"], "abc"),
+        case(&["collect", "--steps", "-5"], "-5"),
+        case(&["collect", "--steps", "1e3"], "1e3"),
+        case(&["reproduce", "--jobs", "x"], "x"),
+        case(&["eval", "--final-window", "-1"], "-1"),
+        case(&["render"], "--joints"),
+        case(&["render", "--joints", "1,2"], "3"),
+        case(&["render", "--joints", "0,0,nan"], "NaN"),
+        case(&["render", "--joints", "0,0,3"], "joint box"),
+        case(&["render", "--joints", "0,0,x"], "x"),
+        case(&["recover"], "FILE"),
+        // --set.
+        set("nokey", "KEY=VALUE"),
+        set("=1", "key"),
+        set("agent.cacla.sigmaa=0.25", "sigmaa"),
+        set("agent.cacla.sigma=abc", "sigma"),
+        set("agent.cacla.sigma=nan", "sigma"),
+        set("agent.cacla.sigma=inf", "sigma"),
+        set("agent.cacla.sigma=-1", "sigma"),
+        set("agent.cacla.hidden=0", "hidden"),
+        set("agent.cacla.hidden=100000000", "hidden"),
+        set("agent.cacla.batch_size=1000000000", "batch_size"),
+        set(
+            "agent.cacla.replay_capacity=100000000000",
+            "replay_capacity",
+        ),
+        set("agent.cacla.gamma=1.5", "gamma"),
+        set("agent.itm.max_nodes=100000000", "max_nodes"),
+        set("agent.itm.max_nodes=1", "max_nodes"),
+        set("agent.icac.error_window=1000000000", "error_window"),
+        set("agent.icac.average_window=0", "average_window"),
+        set("collect.steps=-5", "steps"),
+        set("collect.steps=1.5", "steps"),
+        set("task.goal_radius=-1", "goal_radius"),
+        set("task.max_steps=0", "max_steps"),
+        set("render.width=0", "width"),
+        set("render.width=100000", "width"),
+        set("seed=-3", "seed"),
+        set("seed=9223372036854775807", "seed"),
+        set("sfa.layers=3", "layers"),
+        set("unknown.section=1", "unknown"),
+        set("agent=5", "agent"),
+        set("agent.episodes=0", "episodes"),
+        set("reproduce.seeds=0", "seeds"),
+        set("reproduce.agents=[\"sac\"]", "sac"),
+        set("reproduce.rewards=[]", "rewards"),
+        // Config files.
+        case(&["plan", "--config", &p("missing.toml")], "missing.toml"),
+        case(
+            &["plan", "--config", d.to_str().unwrap()],
+            d.to_str().unwrap(),
+        ),
+        case(&["plan", "--config", &p("junk.bin")], "junk.bin"),
+        case(&["plan", "--config", &p("syntax.toml")], "syntax.toml"),
+        case(&["plan", "--config", &p("unknown_key.toml")], "foo"),
+        case(&["plan", "--config", &p("wrong_type.toml")], "episodes"),
+        case(&["plan", "--config", &p("dup.toml")], "seed"),
+        case(&["plan", "--config", &p("huge_int.toml")], "seed"),
+        // Input files.
+        case(
+            &["train-sfa", "--frames", &p("missing.mcap")],
+            "missing.mcap",
+        ),
+        case(&["train-sfa", "--frames", &p("junk.txt")], "junk.txt"),
+        case(
+            &["train-sfa", "--frames", &p("truncated.mcap")],
+            "truncated.mcap",
+        ),
+        case(&["train-sfa", "--frames", &p("junk.mcap")], "junk.mcap"),
+        case(
+            &[
+                "train-sfa",
+                "--config",
+                &smoke,
+                "--frames",
+                &frames,
+                "--heldout",
+                &p("junk.mcap"),
+            ],
+            "junk.mcap",
+        ),
+        case(
+            &[
+                "train-sfa",
+                "--config",
+                &smoke,
+                "--frames",
+                &frames,
+                "--out",
+                &frames,
+            ],
+            "input",
+        ),
+    ];
+    // train-agent icac sparse with the smoke config and `extra`.
+    let ta = |extra: &[&str], expect: &str| {
+        let mut a = vec!["train-agent", "--agent", "icac", "--reward", "sparse"];
+        a.extend_from_slice(&["--config", smoke.as_str()]);
+        a.extend_from_slice(extra);
+        case(&a, expect)
+    };
+    let out = p("agent.mcap");
+    let more = vec![
+        ta(
+            &["--sfa", &p("missing.model"), "--out", &out],
+            "missing.model",
+        ),
+        ta(&["--sfa", &p("junk.txt"), "--out", &out], "junk.txt"),
+        ta(&["--sfa", &frames, "--out", &out], "frames.mcap"),
+        ta(&["--sfa", &p("v9.model"), "--out", &out], "version"),
+        ta(&["--sfa", &p("cut.model"), "--out", &out], "cut.model"),
+        ta(&["--sfa", &out, "--out", &out], "input"),
+        ta(
+            &["--observation", "joints", "--resume", "--out", &out],
+            "checkpoint",
+        ),
+        ta(
+            &[
+                "--observation",
+                "joints",
+                "--resume",
+                "--out",
+                &p("junk.mcap"),
+            ],
+            "junk.mcap.ckpt",
+        ),
+        ta(
+            &["--observation", "joints", "--out", "/proc/sfa-icac.mcap"],
+            "/proc",
+        ),
+        case(&["eval", "--runs", &p("missing_dir")], "missing_dir"),
+        case(&["eval", "--runs", &p("junk.txt")], "junk.txt"),
+        case(&["eval", "--runs", &p("junk_runs")], "junk_runs"),
+        case(
+            &["eval", "--runs", &p("junk_runs"), "--out", "/proc/x"],
+            "junk_runs",
+        ),
+        case(&["recover", &p("missing.mcap")], "missing.mcap"),
+        case(&["recover", &p("junk.txt")], "junk.txt"),
+        case(&["recover", &frames, "--out", &frames], "recovered"),
+        case(
+            &["render", "--joints", "0,0,0", "--out", "/proc/x/a.png"],
+            "a.png",
+        ),
+        case(
+            &[
+                "collect",
+                "--config",
+                &smoke,
+                "--steps",
+                "5",
+                "--out",
+                "/proc/x.mcap",
+            ],
+            "/proc",
+        ),
+        case(
+            &[
+                "collect",
+                "--config",
+                &smoke,
+                "--steps",
+                "5",
+                "--out",
+                d.to_str().unwrap(),
+            ],
+            d.to_str().unwrap(),
+        ),
+        case(
+            &["reproduce", "--config", &smoke, "--out", "/proc/sfa-icac"],
+            "/proc",
+        ),
+    ];
+    v.extend(more);
+    v
+}
+
+/// Writes the inputs the cases name.
+fn make_inputs(d: &Path) {
+    let w = |name: &str, bytes: &[u8]| std::fs::write(d.join(name), bytes).unwrap();
+    w("junk.txt", b"this is not what was asked for\n");
+    w("junk.bin", &[0xff, 0xfe, 0x00, 0x12, 0x80, 0x81]);
+    w("syntax.toml", b"[agent\nepisodes = 3\n");
+    w("unknown_key.toml", b"[agent]\nfoo = 1\n");
+    w("wrong_type.toml", b"[agent]\nepisodes = \"many\"\n");
+    w("dup.toml", b"seed = 1\nseed = 2\n");
+    w("huge_int.toml", b"seed = 99999999999999999999\n");
+    w(
+        "junk.mcap",
+        b"\x89MCAP0\r\n and then nothing that makes sense",
+    );
+    w("junk.mcap.ckpt", b"SFAICKP1 but not really a checkpoint");
+    let mut v9 = b"SFAICAC\x01".to_vec();
+    v9.extend_from_slice(&9u32.to_le_bytes());
+    v9.extend_from_slice(&[0; 40]);
+    w("v9.model", &v9);
+    let mut cut = b"SFAICAC\x01".to_vec();
+    cut.extend_from_slice(&2u32.to_le_bytes());
+    cut.extend_from_slice(&1000u64.to_le_bytes());
+    w("cut.model", &cut);
+    std::fs::create_dir_all(d.join("junk_runs")).unwrap();
+    w("junk_runs/a.mcap", b"not an mcap file");
+    run_ok(
+        bin()
+            .args(["collect", "--config"])
+            .arg(smoke_path())
+            .args(["--steps", "50", "--out"])
+            .arg(d.join("frames.mcap")),
+    );
+    let frames = std::fs::read(d.join("frames.mcap")).unwrap();
+    w("truncated.mcap", &frames[..frames.len() / 2]);
+}
+
+#[test]
+fn every_bad_input_is_a_clear_error_never_a_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    make_inputs(d);
+    let cases = all_cases(d);
+    let mut failures = Vec::new();
+    for c in &cases {
+        let o = bin().args(&c.args).current_dir(d).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        let code = o.status.code();
+        let clear = matches!(code, Some(1) | Some(2))
+            && !err.contains("panicked")
+            && err.to_lowercase().contains(&c.expect.to_lowercase());
+        if !clear {
+            failures.push(format!(
+                "{:?}: exit {code:?}, expected a message with {:?}, got:\n{err}",
+                c.args, c.expect
+            ));
+        }
+    }
+    eprintln!(
+        "{} bad inputs tried, {} not clear",
+        cases.len(),
+        failures.len()
+    );
+    assert!(failures.is_empty(), "{}", failures.join("\n---\n"));
+}
