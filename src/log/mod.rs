@@ -723,4 +723,51 @@ mod tests {
         // Most damage is caught (zstd, the chunk CRCs, the record structure).
         assert!(errors * 2 > trials, "{errors} errors in {trials} trials");
     }
+
+    #[test]
+    fn recover_copies_the_whole_chunks_of_an_unfinished_log_and_says_what_was_lost() {
+        let dir = tempfile::tempdir().unwrap();
+        let good = small_log(dir.path());
+        let file = LogFile::from_bytes(Path::new("x"), good.clone()).unwrap();
+        let original = all_messages(&file).unwrap();
+        // A hard stop after two whole chunks: the third chunk's record is cut in the middle,
+        // as an open chunk is (its length field says 2^64 - 1).
+        let third = &file.summary.chunk_indexes[2];
+        let cut = third.chunk_start_offset as usize + 100;
+        let mut partial = good[..cut].to_vec();
+        partial[third.chunk_start_offset as usize + 1..third.chunk_start_offset as usize + 9]
+            .copy_from_slice(&u64::MAX.to_le_bytes());
+        let input = dir.path().join(".run.mcap.AbCdEf.partial");
+        std::fs::write(&input, &partial).unwrap();
+        assert!(LogFile::open(&input).is_err());
+        let out = dir.path().join("run.recovered.mcap");
+        let r = recover(&input, &out).unwrap();
+        assert_eq!(r.messages, 22);
+        assert_eq!(r.per_topic[TOPIC_EPISODE], 20);
+        assert_eq!(r.per_topic[TOPIC_IMAGE], 2);
+        assert!(r.stopped.is_some());
+        assert_eq!(r.lost_bytes, 100);
+        let f = LogFile::open(&out).unwrap();
+        assert_eq!(all_messages(&f).unwrap(), original[..22]);
+        assert!(
+            f.record().is_err(),
+            "no run record: never taken for a finished run"
+        );
+        // It says where it came from, with the provenance the writer recorded at its start.
+        let meta = f
+            .summary
+            .metadata_indexes
+            .iter()
+            .find(|m| m.name == "sfa-icac-recovered")
+            .map(|m| mcap::read::metadata(&f.bytes, m).unwrap().metadata)
+            .unwrap();
+        assert_eq!(meta["messages"], "22");
+        assert_eq!(meta["source"], input.display().to_string());
+        let prov: Provenance = serde_json::from_str(&meta["provenance"]).unwrap();
+        assert_eq!(prov.command, "test");
+        // A complete log loses nothing.
+        let whole = dir.path().join("small.mcap");
+        let r = recover(&whole, &dir.path().join("whole.recovered.mcap")).unwrap();
+        assert_eq!((r.messages, r.lost_bytes, r.stopped), (33, 0, None));
+    }
 }
