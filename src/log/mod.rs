@@ -721,6 +721,10 @@ mod tests {
             }
         }
         // Most damage is caught (zstd, the chunk CRCs, the record structure).
+        eprintln!(
+            "{trials} damaged copies of a {}-byte log: {errors} errors",
+            good.len()
+        );
         assert!(errors * 2 > trials, "{errors} errors in {trials} trials");
     }
 
