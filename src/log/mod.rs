@@ -774,4 +774,52 @@ mod tests {
         let r = recover(&whole, &dir.path().join("whole.recovered.mcap")).unwrap();
         assert_eq!((r.messages, r.lost_bytes, r.stopped), (33, 0, None));
     }
+
+    #[test]
+    fn the_durable_prefix_of_an_unfinished_log_reads_back_and_a_dropped_writer_cleans_up() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("run.mcap");
+        let prov = Provenance::new(&crate::config::Config::default(), "test");
+        let mut w = LogWriter::create(&path, prov.clone()).unwrap();
+        w.add_channel(TOPIC_EPISODE, "sfa_icac.Episode", messages::EPISODE_SCHEMA)
+            .unwrap();
+        for i in 0..10u64 {
+            w.write_json(TOPIC_EPISODE, i, &serde_json::json!({ "episode": i }))
+                .unwrap();
+        }
+        let (temp, len) = w.durable_point().unwrap();
+        for i in 10..15u64 {
+            w.write_json(TOPIC_EPISODE, i, &serde_json::json!({ "episode": i }))
+                .unwrap();
+        }
+        let mut times = Vec::new();
+        let n = read_durable_messages(&temp, len, |topic, t, _| {
+            assert_eq!(topic, TOPIC_EPISODE);
+            times.push(t);
+            Ok(())
+        })
+        .unwrap();
+        assert_eq!((n, times), (10, (0..10).collect::<Vec<_>>()));
+        // A checkpoint that names more durable bytes than the file holds is an error.
+        let e = read_durable_messages(&temp, len + 1_000_000, |_, _, _| Ok(())).unwrap_err();
+        assert!(e.to_string().contains("durable"), "{e}");
+        // The caller's error stops the reading and is passed on.
+        let e = read_durable_messages(&temp, len, |_, _, _| {
+            Err(LogError::Content {
+                path: temp.clone(),
+                message: "stop here".into(),
+            })
+        })
+        .unwrap_err();
+        assert!(e.to_string().contains("stop here"), "{e}");
+        // Dropped unfinished without keep_if_dropped: the temporary file goes, no final name.
+        drop(w);
+        assert!(!temp.exists() && !path.exists());
+        // With keep_if_dropped (a checkpoint needs it), it stays.
+        let mut w = LogWriter::create(&path, prov).unwrap();
+        let (temp, _) = w.durable_point().unwrap();
+        w.keep_if_dropped();
+        drop(w);
+        assert!(temp.exists() && !path.exists());
+    }
 }
