@@ -72,15 +72,6 @@ pub enum Output {
 }
 
 impl Output {
-    /// The kind's name (`frames`, `sfa-model`, `agent`), as serialised.
-    pub fn kind(&self) -> &'static str {
-        match self {
-            Output::Frames(_) => "frames",
-            Output::SfaModel(_) => "sfa-model",
-            Output::Agent(_) => "agent",
-        }
-    }
-
     /// What it is, for messages ("a frames log (collect)", ...).
     pub fn describe(&self) -> &'static str {
         match self {
@@ -318,5 +309,68 @@ mod tests {
         j.as_object_mut().unwrap().remove("seed");
         let e = RunRecord::from_json(&j).unwrap_err().to_string();
         assert!(e.contains("seed"), "{e}");
+    }
+
+    #[test]
+    fn same_file_sees_through_other_spellings_of_one_path() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        std::fs::create_dir(d.join("sub")).unwrap();
+        let file = d.join("sub/x.mcap");
+        for exists in [false, true] {
+            if exists {
+                std::fs::write(&file, b"x").unwrap();
+            }
+            assert!(same_file(&file, &d.join("sub/./x.mcap")), "exists {exists}");
+            assert!(
+                same_file(&file, &d.join("sub/../sub/x.mcap")),
+                "exists {exists}"
+            );
+            assert!(!same_file(&file, &d.join("sub/y.mcap")));
+            assert!(!same_file(&file, &d.join("x.mcap")));
+        }
+        // A bare file name is in the working folder.
+        let cwd = std::env::current_dir().unwrap();
+        assert!(same_file(Path::new("Cargo.toml"), &cwd.join("Cargo.toml")));
+        assert!(same_file(
+            Path::new("no-such-file"),
+            &cwd.join("no-such-file")
+        ));
+        assert!(!same_file(
+            Path::new("no-such-file"),
+            &d.join("no-such-file")
+        ));
+        let e = ensure_not_input(&d.join("sub/./x.mcap"), &[("--sfa", &file)]).unwrap_err();
+        assert!(e.to_string().contains("--sfa"), "{e}");
+        assert!(ensure_not_input(&d.join("out.mcap"), &[("--sfa", &file)]).is_ok());
+    }
+
+    #[test]
+    fn check_writable_refuses_a_missing_folder_or_a_file_and_leaves_nothing_behind() {
+        let dir = tempfile::tempdir().unwrap();
+        check_writable(dir.path()).unwrap();
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+        let missing = dir.path().join("missing");
+        let e = check_writable(&missing).unwrap_err().to_string();
+        assert!(e.contains("missing"), "{e}");
+        let file = dir.path().join("f");
+        std::fs::write(&file, b"").unwrap();
+        assert!(check_writable(&file).is_err());
+    }
+
+    #[test]
+    fn file_hash_is_the_config_hash_of_the_bytes_and_the_command_line_is_this_process() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("m");
+        std::fs::write(&p, b"some model bytes").unwrap();
+        let h = file_hash(&p).unwrap();
+        assert_eq!(h, crate::config::hash_bytes(b"some model bytes"));
+        assert_eq!(h.len(), 16);
+        std::fs::write(&p, b"other bytes").unwrap();
+        assert_ne!(file_hash(&p).unwrap(), h);
+        assert!(file_hash(&dir.path().join("missing")).is_err());
+        let args: Vec<String> = std::env::args().collect();
+        assert_eq!(command_line(), args.join(" "));
+        assert!(!command_line().is_empty());
     }
 }

@@ -307,3 +307,17 @@ fn every_bad_input_is_a_clear_error_never_a_panic() {
     );
     assert!(failures.is_empty(), "{}", failures.join("\n---\n"));
 }
+
+#[test]
+fn an_output_named_without_a_folder_goes_to_the_working_folder() {
+    // Not a bad input, but the same code path: a bare file name's folder is `.`, which is
+    // synced after the rename (an empty folder name would fail).
+    let dir = tempfile::tempdir().unwrap();
+    let o = bin()
+        .args(["render", "--joints", "0,0,0", "--out", "arm.png"])
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(dir.path().join("arm.png").exists() && dir.path().join("arm_x8.png").exists());
+}

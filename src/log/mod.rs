@@ -706,6 +706,9 @@ mod tests {
         let original = all_messages(&file).unwrap();
         assert_eq!(original.len(), 33);
         assert_eq!(file.summary.chunk_indexes.len(), 3);
+        assert_eq!(file.read_all_counting(TOPIC_EPISODE).unwrap(), 30);
+        assert_eq!(file.read_all_counting(TOPIC_IMAGE).unwrap(), 3);
+        assert_eq!(file.message_count(TOPIC_IMAGE), 3);
         let (mut errors, mut trials) = (0, 0);
         for at in 0..good.len() {
             for flip in [0x01u8, 0x80, 0xff] {
@@ -753,6 +756,36 @@ mod tests {
         assert_eq!(r.lost_bytes, 100);
         let f = LogFile::open(&out).unwrap();
         assert_eq!(all_messages(&f).unwrap(), original[..22]);
+        // Channels keep their topics, encodings and schemas (Foxglove needs the schemas).
+        let mut chans: Vec<(String, String, String)> = f
+            .summary
+            .channels
+            .values()
+            .map(|c| {
+                let schema = c
+                    .schema
+                    .as_ref()
+                    .map(|s| s.name.clone())
+                    .unwrap_or_default();
+                (c.topic.clone(), c.message_encoding.clone(), schema)
+            })
+            .collect();
+        chans.sort();
+        assert_eq!(
+            chans,
+            [
+                (
+                    TOPIC_IMAGE.into(),
+                    "json".into(),
+                    "foxglove.RawImage".into()
+                ),
+                (
+                    TOPIC_EPISODE.into(),
+                    "json".into(),
+                    "sfa_icac.Episode".into()
+                ),
+            ]
+        );
         assert!(
             f.record().is_err(),
             "no run record: never taken for a finished run"
@@ -769,10 +802,27 @@ mod tests {
         assert_eq!(meta["source"], input.display().to_string());
         let prov: Provenance = serde_json::from_str(&meta["provenance"]).unwrap();
         assert_eq!(prov.command, "test");
+        // Cut inside a chunk whose length field is intact (it ends past the end of the file).
+        let cut_only = dir.path().join(".cut.mcap.AbCdEf.partial");
+        std::fs::write(&cut_only, &good[..cut]).unwrap();
+        let r = recover(&cut_only, &dir.path().join("cut.recovered.mcap")).unwrap();
+        assert_eq!((r.messages, r.lost_bytes), (22, 100));
         // A complete log loses nothing.
         let whole = dir.path().join("small.mcap");
-        let r = recover(&whole, &dir.path().join("whole.recovered.mcap")).unwrap();
+        let whole_out = dir.path().join("whole.recovered.mcap");
+        let r = recover(&whole, &whole_out).unwrap();
         assert_eq!((r.messages, r.lost_bytes, r.stopped), (33, 0, None));
+        // Its provenance is the writer's (not displaced by the run record at its end).
+        let f = LogFile::open(&whole_out).unwrap();
+        let meta = f
+            .summary
+            .metadata_indexes
+            .iter()
+            .find(|m| m.name == "sfa-icac-recovered")
+            .map(|m| mcap::read::metadata(&f.bytes, m).unwrap().metadata)
+            .unwrap();
+        assert!(meta.contains_key("provenance"), "{meta:?}");
+        assert_eq!(meta["stopped"], "at the end");
     }
 
     #[test]
@@ -817,9 +867,71 @@ mod tests {
         assert!(!temp.exists() && !path.exists());
         // With keep_if_dropped (a checkpoint needs it), it stays.
         let mut w = LogWriter::create(&path, prov).unwrap();
-        let (temp, _) = w.durable_point().unwrap();
+        let (temp, len) = w.durable_point().unwrap();
+        // Durable up to the file's last byte: all of it reads.
+        assert_eq!(std::fs::metadata(&temp).unwrap().len(), len);
+        assert_eq!(
+            read_durable_messages(&temp, len, |_, _, _| Ok(())).unwrap(),
+            0
+        );
         w.keep_if_dropped();
         drop(w);
         assert!(temp.exists() && !path.exists());
+    }
+
+    /// A frames log of `sizes.len()` frames, frame k of size `sizes[k]`, with `complete`.
+    fn frames_log(path: &Path, sizes: &[(u32, u32)], complete: bool) {
+        let prov = Provenance::new(&crate::config::Config::default(), "test");
+        let mut w = LogWriter::create(path, prov).unwrap();
+        w.add_channel(TOPIC_IMAGE, "foxglove.RawImage", messages::RAW_IMAGE_SCHEMA)
+            .unwrap();
+        w.add_channel(TOPIC_ARM, "sfa_icac.ArmState", messages::ARM_STATE_SCHEMA)
+            .unwrap();
+        for (k, &(width, height)) in sizes.iter().enumerate() {
+            let px = vec![k as u8; (width * height) as usize];
+            w.write_image(TOPIC_IMAGE, k as u64, width, height, &px)
+                .unwrap();
+            let s = ArmState {
+                step: k as u64,
+                segment: 0,
+                time: 0.0,
+                joints: [0.1 * k as f32, 0.0, 0.0],
+                target: [0.0; 3],
+                tip: [0.0; 3],
+            };
+            w.write_json(TOPIC_ARM, k as u64, &s).unwrap();
+        }
+        let frames = FramesRecord {
+            steps_requested: sizes.len() as u64,
+            frames: sizes.len() as u64,
+            width: 64,
+            height: 64,
+            adapter: "test".into(),
+        };
+        w.finish(complete, Output::Frames(frames)).unwrap();
+    }
+
+    #[test]
+    fn the_frames_reader_keeps_each_frame_and_its_state_and_says_whether_it_is_complete() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("f.mcap");
+        frames_log(&path, &[(4, 3), (4, 3)], false);
+        let log = read_frames(&path).unwrap();
+        assert_eq!((log.len(), log.width, log.height), (2, 4, 3));
+        assert!(!log.is_empty() && !log.complete());
+        assert_eq!(log.pixels, [[0u8; 12], [1u8; 12]].concat());
+        assert_eq!(log.states[1].joints[0], 0.1);
+        frames_log(&path, &[(4, 3)], true);
+        assert!(read_frames(&path).unwrap().complete());
+        let empty = FrameLog {
+            states: Vec::new(),
+            pixels: Vec::new(),
+            ..read_frames(&path).unwrap()
+        };
+        assert!(empty.is_empty());
+        // Frames of two sizes in one log are an error that names both.
+        frames_log(&path, &[(4, 3), (2, 2)], true);
+        let e = read_frames(&path).err().unwrap().to_string();
+        assert!(e.contains("2x2") && e.contains("4x3"), "{e}");
     }
 }

@@ -173,6 +173,9 @@ mod tests {
             let e = decode(&K, &good[..cut]).unwrap_err();
             assert!(matches!(e, ContainerError::Truncated(_)), "cut {cut}: {e}");
         }
+        // Once the lengths are there, the message says what they announce.
+        let e = decode(&K, &good[..PREFIX]).unwrap_err().to_string();
+        assert!(e.contains("announces 7 + 5 bytes"), "{e}");
         let mut longer = good.clone();
         longer.push(0);
         assert!(matches!(
