@@ -731,6 +731,17 @@ mod tests {
         assert!(errors * 2 > trials, "{errors} errors in {trials} trials");
     }
 
+    /// The `sfa-icac-recovered` metadata record of a file `recover` wrote.
+    fn recovered_metadata(f: &LogFile) -> BTreeMap<String, String> {
+        let idx = f
+            .summary
+            .metadata_indexes
+            .iter()
+            .find(|m| m.name == "sfa-icac-recovered")
+            .expect("a recovered file has its record");
+        mcap::read::metadata(&f.bytes, idx).unwrap().metadata
+    }
+
     #[test]
     fn recover_copies_the_whole_chunks_of_an_unfinished_log_and_says_what_was_lost() {
         let dir = tempfile::tempdir().unwrap();
@@ -791,13 +802,7 @@ mod tests {
             "no run record: never taken for a finished run"
         );
         // It says where it came from, with the provenance the writer recorded at its start.
-        let meta = f
-            .summary
-            .metadata_indexes
-            .iter()
-            .find(|m| m.name == "sfa-icac-recovered")
-            .map(|m| mcap::read::metadata(&f.bytes, m).unwrap().metadata)
-            .unwrap();
+        let meta = recovered_metadata(&f);
         assert_eq!(meta["messages"], "22");
         assert_eq!(meta["source"], input.display().to_string());
         let prov: Provenance = serde_json::from_str(&meta["provenance"]).unwrap();
@@ -814,13 +819,7 @@ mod tests {
         assert_eq!((r.messages, r.lost_bytes, r.stopped), (33, 0, None));
         // Its provenance is the writer's (not displaced by the run record at its end).
         let f = LogFile::open(&whole_out).unwrap();
-        let meta = f
-            .summary
-            .metadata_indexes
-            .iter()
-            .find(|m| m.name == "sfa-icac-recovered")
-            .map(|m| mcap::read::metadata(&f.bytes, m).unwrap().metadata)
-            .unwrap();
+        let meta = recovered_metadata(&f);
         assert!(meta.contains_key("provenance"), "{meta:?}");
         assert_eq!(meta["stopped"], "at the end");
     }
