@@ -212,4 +212,60 @@ mod tests {
             .unwrap()
             .contains("seed"));
     }
+
+    /// An agent log at `path` made from `cfg`: `written` /episode messages, a record of
+    /// `agent` sparse claiming `claimed` episodes, complete.
+    fn agent_log(path: &Path, cfg: &Config, agent: AgentKind, written: u64, claimed: u64) {
+        use crate::log::{messages::EPISODE_SCHEMA, LogWriter, TOPIC_EPISODE};
+        use crate::provenance::{AgentRecord, Provenance};
+        let mut w = LogWriter::create(path, Provenance::new(cfg, "test")).unwrap();
+        w.add_channel(TOPIC_EPISODE, "sfa_icac.Episode", EPISODE_SCHEMA)
+            .unwrap();
+        for i in 0..written {
+            w.write_json(TOPIC_EPISODE, i, &serde_json::json!({ "episode": i }))
+                .unwrap();
+        }
+        let record = AgentRecord {
+            agent,
+            reward: crate::task::RewardKind::Sparse,
+            observation: None,
+            episodes_requested: claimed,
+            episodes: claimed,
+            sfa_model: None,
+            sfa_model_hash: None,
+            greedy_episodes: 0,
+            greedy_mean_steps: None,
+            error: None,
+        };
+        w.finish(true, Output::Agent(record)).unwrap();
+    }
+
+    #[test]
+    fn an_agent_log_is_current_only_if_it_is_this_run_and_holds_what_its_record_says() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cfg = Config::default();
+        cfg.agent.episodes = 3;
+        let run = AgentRun {
+            agent: AgentKind::Random,
+            reward: crate::task::RewardKind::Sparse,
+            seed: 0,
+        };
+        let log = dir.path().join("random_sparse_s0.mcap");
+        agent_log(&log, &cfg, AgentKind::Random, 3, 3);
+        assert_eq!(agent_freshness(&log, &run, &cfg, "-"), Freshness::UpToDate);
+        // Another agent's log under this run's name.
+        agent_log(&log, &cfg, AgentKind::Cacla, 3, 3);
+        let f = agent_freshness(&log, &run, &cfg, "-");
+        assert!(
+            matches!(&f, Freshness::Stale(w) if w.contains("not a log of")),
+            "{f:?}"
+        );
+        // A record that claims more episodes than the file holds.
+        agent_log(&log, &cfg, AgentKind::Random, 2, 3);
+        let f = agent_freshness(&log, &run, &cfg, "-");
+        assert!(
+            matches!(&f, Freshness::Stale(w) if w.contains("holds 2")),
+            "{f:?}"
+        );
+    }
 }
