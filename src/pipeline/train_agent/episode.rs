@@ -61,15 +61,25 @@ impl Rollout<'_> {
     /// Starts an episode: a new goal and start pose, and the first observation in `obs`.
     fn reset(&mut self) -> anyhow::Result<[f32; 3]> {
         let goal = self.goal_input.apply(self.env.reset()?);
+        self.observe(goal, false)?;
+        Ok(goal)
+    }
+
+    /// Observes the arm as it is now with `goal`, into `next_obs` (`next`) or `obs`.
+    fn observe(&mut self, goal: [f32; 3], next: bool) -> anyhow::Result<()> {
+        let out = if next {
+            &mut self.next_obs
+        } else {
+            &mut self.obs
+        };
         observe(
             self.observer.as_mut(),
             self.cfg,
             self.oracle,
             self.env.joints(),
             goal,
-            &mut self.obs,
-        )?;
-        Ok(goal)
+            out,
+        )
     }
 
     /// One training episode of `agent`: act, step, observe, learn, until the goal is reached
@@ -89,14 +99,7 @@ impl Rollout<'_> {
         loop {
             agent.act(&self.obs, &mut self.action);
             let s = self.env.step(&self.action)?;
-            observe(
-                self.observer.as_mut(),
-                cfg,
-                self.oracle,
-                self.env.joints(),
-                goal,
-                &mut self.next_obs,
-            )?;
+            self.observe(goal, true)?;
             let info = match agent.learn(&Transition {
                 obs: &self.obs,
                 action: &self.action,
@@ -165,14 +168,7 @@ impl Rollout<'_> {
         loop {
             agent.act_greedy(&self.obs, &mut self.action);
             let s = self.env.step(&self.action)?;
-            observe(
-                self.observer.as_mut(),
-                self.cfg,
-                self.oracle,
-                self.env.joints(),
-                goal,
-                &mut self.obs,
-            )?;
+            self.observe(goal, false)?;
             ep.steps += 1;
             ep.extrinsic_return += f64::from(s.reward);
             ep.reached = s.reached;
