@@ -179,10 +179,6 @@ fn all_cases(d: &Path) -> Vec<Case> {
         ta(&["--sfa", &p("cut.model"), "--out", &out], "cut.model"),
         ta(&["--sfa", &out, "--out", &out], "input"),
         ta(
-            &["--observation", "joints", "--resume", "--out", &out],
-            "checkpoint",
-        ),
-        ta(
             &[
                 "--observation",
                 "joints",
@@ -192,6 +188,25 @@ fn all_cases(d: &Path) -> Vec<Case> {
             ],
             "junk.mcap.ckpt",
         ),
+        // Lock-step groups: the seed list, and what a group cannot be.
+        ta(&["--seeds", "5-2"], "empty range"),
+        ta(&["--seeds", "0,x"], "\"x\""),
+        ta(&["--seeds", "1,1"], "listed twice"),
+        ta(&["--seeds", "0-2", "--seed", "3"], "--seed"),
+        ta(&["--seeds", "0-1", "--out", &out], "--out-dir"),
+        ta(
+            &[
+                "--agent",
+                "icac,icac",
+                "--observation",
+                "joints",
+                "--out-dir",
+                &p("g"),
+            ],
+            "would both write",
+        ),
+        ta(&["--agent", "icac,nope"], "nope"),
+        ta(&["--reward", "sparse,"], "reward"),
         ta(
             &["--observation", "joints", "--out", "/proc/sfa-icac.mcap"],
             "/proc",

@@ -57,8 +57,10 @@ fn mtimes(out: &Path) -> BTreeMap<PathBuf, SystemTime> {
 }
 
 fn line_of<'a>(out: &'a str, stage: &str) -> &'a str {
+    // The stage's last line is its summary (train-agent says first what it runs and why).
     out.lines()
-        .find(|l| l.starts_with(&format!("{stage}: ")) && !l.contains("starting"))
+        .rev()
+        .find(|l| l.starts_with(&format!("{stage}: ")))
         .unwrap_or_else(|| panic!("no `{stage}:` line in:\n{out}"))
 }
 
@@ -154,23 +156,34 @@ fn plan_lines_run_with_gnu_parallel_then_eval() {
     let out = dir.path().join("runs");
     let text = run_ok(
         bin()
-            .args(["plan", "--config"])
+            .args(["plan", "--runs-per-process", "3", "--config"])
             .arg(smoke_path())
             .arg("--out")
             .arg(&out),
     );
     let lines: Vec<&str> = text.lines().collect();
-    assert_eq!(lines.len(), 3 + RUNS + 1, "{text}");
+    // Two processes of three runs in lock-step (--runs-per-process 3), so that GNU parallel
+    // has two lines to run side by side.
+    let groups = 2;
+    assert_eq!(lines.len(), 3 + groups + 1, "{text}");
     assert!(lines[0].contains(" collect "), "{text}");
     assert!(lines[1].contains("frames_heldout.mcap"), "{text}");
     assert!(lines[2].contains(" train-sfa "), "{text}");
-    assert!(lines[3 + RUNS].contains(" eval "), "{text}");
+    assert!(lines[3 + groups].contains(" eval "), "{text}");
     let agent_lines: Vec<&str> = lines
         .iter()
         .copied()
         .filter(|l| l.contains(" train-agent "))
         .collect();
-    assert_eq!(agent_lines.len(), RUNS);
+    assert_eq!(agent_lines.len(), groups);
+    for (l, reward) in agent_lines.iter().zip(["dense", "sparse"]) {
+        assert!(
+            l.contains(&format!(
+                "--agent random,cacla,icac --reward {reward} --seeds 0 "
+            )) && l.ends_with(" --resume"),
+            "{l}"
+        );
+    }
 
     let sh = |line: &str| run_ok(Command::new("sh").arg("-c").arg(line));
     for l in &lines[..3] {
@@ -193,7 +206,7 @@ fn plan_lines_run_with_gnu_parallel_then_eval() {
             sh(l);
         }
     }
-    let eval = sh(lines[3 + RUNS]);
+    let eval = sh(lines[3 + groups]);
     assert!(eval.contains(&format!("{RUNS} runs used")), "{eval}");
     assert!(out.join("report/table1.md").exists());
 
@@ -230,7 +243,9 @@ fn plan_without_config_is_the_built_in_quick_experiment() {
     let lines: Vec<&str> = text.lines().collect();
     let agents =
         quick.reproduce.seeds * quick.reproduce.agents.len() * quick.reproduce.rewards.len();
-    assert_eq!(lines.len(), 3 + agents + 1, "{text}");
+    // All of them in one process of the default size.
+    assert!(agents <= sfa_icac::pipeline::reproduce::DEFAULT_RUNS_PER_PROCESS);
+    assert_eq!(lines.len(), 3 + 1 + 1, "{text}");
     assert!(
         lines[0].contains(&format!("--steps {}", quick.collect.steps)),
         "{text}"

@@ -61,9 +61,22 @@ pub struct ReproduceArgs {
     /// agents/AGENT_REWARD_sSEED.mcap, report/ (and config.toml, the effective config).
     #[arg(long, short, default_value = "runs")]
     out: PathBuf,
-    /// Agent runs at a time, each a child process (default: the number of cores).
+    /// Child processes at a time (default: the number of cores), each a lock-step group of
+    /// agent runs.
     #[arg(long, short)]
     jobs: Option<usize>,
+    #[command(flatten)]
+    grouping: GroupingArgs,
+}
+
+/// How agent runs are grouped into processes (reproduce and plan).
+#[derive(Debug, clap::Args)]
+pub struct GroupingArgs {
+    /// Agent runs per process, run in lock-step (they share each step's rendering and SFA
+    /// work; a run's log is the same however runs are grouped). 1: a process per run.
+    #[arg(long, default_value_t = crate::pipeline::reproduce::DEFAULT_RUNS_PER_PROCESS as u64,
+          value_parser = clap::value_parser!(u64).range(1..=4096))]
+    runs_per_process: u64,
 }
 
 /// Arguments of `plan`.
@@ -74,6 +87,8 @@ pub struct PlanArgs {
     /// Output folder the commands write to (as for reproduce).
     #[arg(long, short, default_value = "runs")]
     out: PathBuf,
+    #[command(flatten)]
+    grouping: GroupingArgs,
 }
 
 fn exe() -> anyhow::Result<PathBuf> {
@@ -92,6 +107,7 @@ pub fn run_reproduce(args: ReproduceArgs) -> anyhow::Result<ExitCode> {
     let opts = ReproduceOptions {
         out: args.out.clone(),
         jobs,
+        per_process: args.grouping.runs_per_process as usize,
         exe: exe()?,
         command: crate::provenance::command_line(),
     };
@@ -135,6 +151,7 @@ pub fn run_plan(args: PlanArgs) -> anyhow::Result<ExitCode> {
         &args.config.overrides,
         &args.out,
         &exe.display().to_string(),
+        args.grouping.runs_per_process as usize,
     ) {
         // Piped into `head` or `sed -n 1p`, the reader may close early: that is not an error.
         match writeln!(stdout, "{line}") {

@@ -1,10 +1,12 @@
-//! `sfa-icac train-agent`: one learning run to an MCAP log.
+//! `sfa-icac train-agent`: learning runs to MCAP logs, one run or a lock-step group of several
+//! (every combination of `--agent`, `--reward` and `--seeds`).
 
 use super::{interrupted, progress_bar, ConfigArgs};
 use crate::agent::AgentKind;
 use crate::agent::Observation;
-use crate::pipeline::train_agent::{train_agent, TrainAgentOptions};
+use crate::pipeline::train_agent::{train_agents, RunSpec, TrainAgentOptions, TrainAgentSummary};
 use crate::task::RewardKind;
+use anyhow::bail;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -13,12 +15,19 @@ use std::process::ExitCode;
 pub struct TrainAgentArgs {
     #[command(flatten)]
     config: ConfigArgs,
-    /// Which learner: icac (the paper's method), cacla or random (the baselines).
-    #[arg(long)]
-    agent: AgentKind,
-    /// Which reward: dense (-scale * distance, +10 on reaching) or sparse (+10 on reaching).
-    #[arg(long)]
-    reward: RewardKind,
+    /// Which learner: icac (the paper's method), cacla or random (the baselines); a
+    /// comma-separated list runs each of them.
+    #[arg(long, value_delimiter = ',', required = true)]
+    agent: Vec<AgentKind>,
+    /// Which reward: dense (-scale * distance, +10 on reaching) or sparse (+10 on reaching); a
+    /// comma-separated list runs each of them.
+    #[arg(long, value_delimiter = ',', required = true)]
+    reward: Vec<RewardKind>,
+    /// Several seeds, run in lock-step in this process: `0-9`, `0,3,7-9` (instead of --seed).
+    /// Every agent x reward x seed is one run with its own log; the runs share the rendering
+    /// and SFA work of each step, and each log is the same as that run alone would write.
+    #[arg(long, conflicts_with = "seed", value_parser = parse_seeds)]
+    seeds: Option<Seeds>,
     /// SFA model from train-sfa (icac and cacla need it; random ignores it).
     #[arg(long, default_value = "runs/sfa.model")]
     sfa: PathBuf,
@@ -30,47 +39,130 @@ pub struct TrainAgentArgs {
     /// Episodes; overrides `agent.episodes`.
     #[arg(long)]
     episodes: Option<usize>,
-    /// Output MCAP log (default runs/AGENT_REWARD_sSEED.mcap).
+    /// Output MCAP log of a single run (default OUT_DIR/AGENT_REWARD_sSEED.mcap).
     #[arg(long, short)]
     out: Option<PathBuf>,
-    /// Continue an interrupted run from its checkpoint (OUT.ckpt).
+    /// Folder of the logs, AGENT_REWARD_sSEED.mcap each.
+    #[arg(long, default_value = "runs")]
+    out_dir: PathBuf,
+    /// Continue interrupted runs from their checkpoints (OUT.ckpt).
     #[arg(long)]
     resume: bool,
 }
 
+/// A parsed `--seeds` list.
+#[derive(Clone, Debug)]
+struct Seeds(Vec<u64>);
+
+fn parse_seeds(text: &str) -> Result<Seeds, String> {
+    crate::seed::parse_seed_list(text, crate::config::MAX_SEED).map(Seeds)
+}
+
 pub fn run(args: TrainAgentArgs) -> anyhow::Result<ExitCode> {
-    let mut cfg = args.config.load()?;
+    let mut base = args.config.load()?;
     if let Some(n) = args.episodes {
-        cfg.agent.episodes = n;
+        base.agent.episodes = n;
     }
-    cfg.validate(&args.config.origin())?;
-    let out = args.out.unwrap_or_else(|| {
-        PathBuf::from(format!(
-            "runs/{}_{}_s{}.mcap",
-            args.agent, args.reward, cfg.seed
-        ))
-    });
-    let opts = TrainAgentOptions {
-        agent: args.agent,
-        reward: args.reward,
-        sfa_model: (args.agent != AgentKind::Random && args.observation == Observation::Sfa)
-            .then_some(args.sfa),
-        observation: args.observation,
-        out: out.clone(),
-        resume: args.resume,
-        command: crate::provenance::command_line(),
+    base.validate(&args.config.origin())?;
+    let seeds = args.seeds.map_or_else(|| vec![base.seed], |s| s.0);
+    let mut runs = Vec::new();
+    for &agent in &args.agent {
+        for &reward in &args.reward {
+            for &seed in &seeds {
+                let mut cfg = base.clone();
+                cfg.seed = seed;
+                cfg.validate(&args.config.origin())?;
+                let out = args.out_dir.join(format!("{agent}_{reward}_s{seed}.mcap"));
+                runs.push(RunSpec {
+                    opts: TrainAgentOptions {
+                        agent,
+                        reward,
+                        sfa_model: (agent != AgentKind::Random
+                            && args.observation == Observation::Sfa)
+                            .then(|| args.sfa.clone()),
+                        observation: args.observation,
+                        out,
+                        resume: args.resume,
+                        command: crate::provenance::command_line(),
+                    },
+                    cfg,
+                });
+            }
+        }
+    }
+    if let Some(out) = args.out {
+        if runs.len() > 1 {
+            bail!(
+                "--out names the log of one run, but these options make {} runs: use --out-dir",
+                runs.len()
+            );
+        }
+        runs[0].opts.out = out;
+    }
+    let what = match &runs[..] {
+        [r] => format!("{}/{}", r.opts.agent, r.opts.reward),
+        _ => format!("{} runs", runs.len()),
     };
-    let pb = progress_bar(
-        cfg.agent.episodes as u64,
-        &format!("{}/{}", args.agent, args.reward),
-    );
-    let s = train_agent(&cfg, &opts, interrupted(), &pb)?;
+    let pb = progress_bar(0, &what);
+    let t0 = std::time::Instant::now();
+    let outcomes = train_agents(&runs, interrupted(), &pb)?;
     pb.finish_and_clear();
-    println!(
+    let (mut failed, mut interrupted_runs, mut steps) = (Vec::new(), 0, 0);
+    for (r, o) in runs.iter().zip(outcomes) {
+        match o {
+            Ok(s) => {
+                steps += s.steps;
+                interrupted_runs += usize::from(!s.complete);
+                println!("{}", summary_line(r, &s));
+            }
+            Err(e) => failed.push((r, e)),
+        }
+    }
+    if runs.len() > 1 {
+        let secs = t0.elapsed().as_secs_f64();
+        println!(
+            "train-agent: {} runs in lock-step, {steps} steps in {secs:.1} s ({:.0} steps/s in all) -> {}",
+            runs.len(),
+            steps as f64 / secs.max(1e-9),
+            args.out_dir.display()
+        );
+    }
+    match &failed[..] {
+        [] => {}
+        [(_, e)] if runs.len() == 1 => bail!("{}", super::error_report(e)),
+        _ => {
+            for (r, e) in &failed {
+                eprintln!("error: run {}: {}", r.name(), super::error_report(e));
+            }
+            bail!("{} of the {} runs failed", failed.len(), runs.len());
+        }
+    }
+    Ok(if interrupted_runs == 0 {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(130)
+    })
+}
+
+/// What one run did, on one line.
+fn summary_line(r: &RunSpec, s: &TrainAgentSummary) -> String {
+    let out = &r.opts.out;
+    if s.already_complete {
+        return format!(
+            "train-agent: {} {} seed {}: already complete ({} episodes), left as it was -> {} ({})",
+            r.opts.agent,
+            r.opts.reward,
+            r.cfg.seed,
+            s.episodes,
+            out.display(),
+            super::human_bytes(s.bytes)
+        );
+    }
+    format!(
         "train-agent: {} {} seed {}: {} episodes, {} steps in {:.1} s ({:.0} steps/s{}); last 200 episodes: mean return {:.2}, mean steps {:.1}{} -> {} ({}){}",
-        args.agent,
-        args.reward,
-        cfg.seed,
+        r.opts.agent,
+        r.opts.reward,
+        r.cfg.seed,
         s.episodes,
         s.steps,
         s.seconds,
@@ -90,11 +182,6 @@ pub fn run(args: TrainAgentArgs) -> anyhow::Result<ExitCode> {
         },
         out.display(),
         super::human_bytes(s.bytes),
-        if s.complete { String::new() } else { format!(" [interrupted: resume with --resume; checkpoint {}]", crate::pipeline::train_agent::checkpoint_path(&out).display()) }
-    );
-    Ok(if s.complete {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::from(130)
-    })
+        if s.complete { String::new() } else { format!(" [interrupted: resume with --resume; checkpoint {}]", crate::pipeline::train_agent::checkpoint_path(out).display()) }
+    )
 }

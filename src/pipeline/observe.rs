@@ -3,9 +3,11 @@
 //! coordinates are appended, standardised per axis unless `agent.standardize_goal = false` (ours,
 //! see [`crate::config::AgentRunConfig::standardize_goal`]). The `--observation joints` control
 //! puts the scaled joint angles where the features go; the random agent sees only the goal.
+//! A lock-step group ([`crate::pipeline::train_agent`]) observes all its runs at once through
+//! one [`SharedObserver`].
 
 use crate::config::Config;
-use crate::render::{arm::arm_boxes, Renderer};
+use crate::render::{arm::arm_boxes, BoxInstance, Renderer};
 use crate::sfa::{SfaForward, SfaNetwork};
 use anyhow::{bail, Context};
 use std::path::Path;
@@ -18,88 +20,181 @@ pub(crate) fn joint_state(joints: [f32; 3], out: &mut [f32]) {
     }
 }
 
-/// Turns frames into observations: render the joints, SFA features, append the goal.
-pub(crate) struct Observer {
-    renderer: Renderer,
-    net: SfaNetwork,
-    forward: SfaForward,
-    /// The last rendered frame (what a logged episode writes).
-    pub(crate) frame: Vec<u8>,
-    features: Vec<f32>,
+/// What one run needs observed in a tick of a lock-step group: the arm to render, and whether
+/// its slow features are wanted too (else the frame is only logged).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Need {
+    /// The arm's boxes at its measured joints ([`arm_boxes`]).
+    pub(crate) boxes: [BoxInstance; 4],
+    /// Run the frame through the SFA network.
+    pub(crate) features: bool,
 }
 
-impl Observer {
-    /// Loads the SFA model `model` and checks it against the config: `state_dim` features, and
-    /// the rendered frame's size as its input.
-    pub(crate) fn load(cfg: &Config, model: &Path, state_dim: usize) -> anyhow::Result<Self> {
-        let (net, _record) = SfaNetwork::load(model)
-            .with_context(|| format!("loading the SFA model {}", model.display()))?;
-        if net.output_dim() != state_dim {
-            bail!(
-                "SFA model {} gives {} features but the agent expects {} (the config's last [[sfa.layers]] out_dim)",
-                model.display(),
-                net.output_dim(),
-                state_dim
-            );
+impl Need {
+    pub(crate) fn new(cfg: &Config, joints: [f32; 3], features: bool) -> Self {
+        Need {
+            boxes: arm_boxes(&cfg.arm, joints),
+            features,
         }
-        net.check_input(cfg.render.width as usize, cfg.render.height as usize)
-            .with_context(|| {
-                format!(
-                    "SFA model {} does not match the rendered frames",
-                    model.display()
-                )
-            })?;
-        let renderer = Renderer::new(&cfg.render)?;
-        eprintln!("{}", renderer.adapter_summary());
-        let forward = SfaForward::new(&net);
-        let frame = vec![0u8; renderer.frame_len()];
-        Ok(Observer {
+    }
+}
+
+/// The observation pipeline a lock-step group shares: one batched render of every arm that
+/// needs a frame this tick, then the SFA network on the frames whose features are wanted.
+///
+/// Grouping never changes a result: the batched render is byte-identical to one frame at a time
+/// ([`Renderer::render_batch`]), and the SFA network runs frame by frame (one evaluator per
+/// thread, each call the arithmetic of a batch of one), so each run's features are the same
+/// bits whatever else is in its group. (A batch of frames per GEMM would be cheaper only for
+/// unshared layers; nalgebra switches kernels with the matrix width, so its rows would depend
+/// on the group.)
+pub(crate) struct SharedObserver {
+    renderer: Option<Renderer>,
+    sfa: Option<(SfaNetwork, Vec<SfaForward>)>,
+    frame_len: usize,
+    /// This tick's frames: those whose features are wanted first, then those only logged.
+    frames: Vec<u8>,
+    /// The features of the first frames, `state_dim` floats each.
+    features: Vec<f32>,
+    state_dim: usize,
+    /// Per run of the tick: its frame's index in `frames` (features too when it is below the
+    /// number of feature frames).
+    slot: Vec<Option<usize>>,
+    n_features: usize,
+    scratch: Vec<[BoxInstance; 4]>,
+}
+
+impl SharedObserver {
+    /// A pipeline for `cfg.render` frames; with the SFA model `model` (checked against the
+    /// config: `state_dim` features, the rendered frame's size as its input) when some run
+    /// observes slow features. `renderer` is built by the caller (one per group).
+    pub(crate) fn new(
+        cfg: &Config,
+        renderer: Option<Renderer>,
+        model: Option<&Path>,
+        state_dim: usize,
+    ) -> anyhow::Result<Self> {
+        let sfa = match model {
+            None => None,
+            Some(model) => {
+                let (net, _record) = SfaNetwork::load(model)
+                    .with_context(|| format!("loading the SFA model {}", model.display()))?;
+                if net.output_dim() != state_dim {
+                    bail!(
+                        "SFA model {} gives {} features but the agent expects {} (the config's last [[sfa.layers]] out_dim)",
+                        model.display(),
+                        net.output_dim(),
+                        state_dim
+                    );
+                }
+                net.check_input(cfg.render.width as usize, cfg.render.height as usize)
+                    .with_context(|| {
+                        format!(
+                            "SFA model {} does not match the rendered frames",
+                            model.display()
+                        )
+                    })?;
+                let forwards = (0..rayon::current_num_threads())
+                    .map(|_| SfaForward::new(&net))
+                    .collect();
+                Some((net, forwards))
+            }
+        };
+        if sfa.is_some() && renderer.is_none() {
+            bail!("slow features need a renderer");
+        }
+        Ok(SharedObserver {
             renderer,
-            forward,
-            frame,
-            features: vec![0.0; state_dim],
-            net,
+            sfa,
+            frame_len: cfg.render.frame_len(),
+            frames: Vec::new(),
+            features: Vec::new(),
+            state_dim,
+            slot: Vec::new(),
+            n_features: 0,
+            scratch: Vec::new(),
         })
     }
 
-    fn observe(
-        &mut self,
-        cfg: &Config,
-        joints: [f32; 3],
-        goal: [f32; 3],
-        obs: &mut [f32],
-    ) -> anyhow::Result<()> {
-        self.renderer
-            .render_one(&arm_boxes(&cfg.arm, joints), &mut self.frame)?;
-        self.forward
-            .forward(&self.net, &self.frame, &mut self.features);
-        let d = self.features.len();
-        obs[..d].copy_from_slice(&self.features);
-        obs[d..d + 3].copy_from_slice(&goal);
+    /// Whether frames can be rendered (for the log) at all.
+    pub(crate) fn renders(&self) -> bool {
+        self.renderer.is_some()
+    }
+
+    /// Serves one tick: renders every frame asked for in one batch, then the features of those
+    /// that want them. `needs[i]` is run i's request (`None`: nothing to observe this tick).
+    pub(crate) fn serve(&mut self, needs: &[Option<Need>]) -> anyhow::Result<()> {
+        self.slot.clear();
+        self.slot.resize(needs.len(), None);
+        self.scratch.clear();
+        // Feature frames first, so that the SFA network reads one contiguous block.
+        for want_features in [true, false] {
+            for (i, n) in needs.iter().enumerate() {
+                if let Some(n) = n.filter(|n| n.features == want_features) {
+                    self.slot[i] = Some(self.scratch.len());
+                    self.scratch.push(n.boxes);
+                }
+            }
+            if want_features {
+                self.n_features = self.scratch.len();
+            }
+        }
+        if self.scratch.is_empty() {
+            return Ok(());
+        }
+        let Some(renderer) = self.renderer.as_mut() else {
+            bail!("a frame was asked for but no renderer is available");
+        };
+        let views: Vec<&[BoxInstance]> = self.scratch.iter().map(|b| &b[..]).collect();
+        self.frames.resize(views.len() * self.frame_len, 0);
+        renderer.render_batch(&views, &mut self.frames)?;
+        let nf = self.n_features;
+        if nf == 0 {
+            return Ok(());
+        }
+        let Some((net, forwards)) = self.sfa.as_mut() else {
+            bail!("slow features were asked for but no SFA model is loaded");
+        };
+        let (fl, d) = (self.frame_len, self.state_dim);
+        self.features.resize(nf * d, 0.0);
+        let frames = &self.frames[..nf * fl];
+        // Frame by frame, split over the threads (see the type's comment).
+        let per = nf.div_ceil(forwards.len());
+        let run = |fw: &mut SfaForward, fr: &[u8], out: &mut [f32]| {
+            for (f, o) in fr.chunks(fl).zip(out.chunks_mut(d)) {
+                fw.forward(net, f, o);
+            }
+        };
+        if per == nf {
+            run(&mut forwards[0], frames, &mut self.features);
+        } else {
+            use rayon::prelude::*;
+            forwards
+                .par_iter_mut()
+                .zip(frames.par_chunks(per * fl))
+                .zip(self.features.par_chunks_mut(per * d))
+                .for_each(|((fw, fr), out)| run(fw, fr, out));
+        }
         Ok(())
     }
-}
 
-/// Fills `obs` for the arm at `joints` with goal `goal`: the slow features of the rendered
-/// frame (with an observer), the scaled joint angles (`oracle`, [`crate::agent::Observation::Joints`]), or
-/// nothing but the goal (the random agent, which ignores its observation).
-pub(crate) fn observe(
-    observer: Option<&mut Observer>,
-    cfg: &Config,
-    oracle: bool,
-    joints: [f32; 3],
-    goal: [f32; 3],
-    obs: &mut [f32],
-) -> anyhow::Result<()> {
-    if let Some(o) = observer {
-        return o.observe(cfg, joints, goal, obs);
+    /// Run i's frame of the last tick (empty when it asked for none).
+    pub(crate) fn frame(&self, i: usize) -> &[u8] {
+        match self.slot.get(i).copied().flatten() {
+            Some(s) => &self.frames[s * self.frame_len..(s + 1) * self.frame_len],
+            None => &[],
+        }
     }
-    let state_dim = obs.len() - 3;
-    if oracle {
-        joint_state(joints, &mut obs[..state_dim]);
+
+    /// Run i's slow features of the last tick (empty when it asked for none).
+    pub(crate) fn features(&self, i: usize) -> &[f32] {
+        match self.slot.get(i).copied().flatten() {
+            Some(s) if s < self.n_features => {
+                &self.features[s * self.state_dim..(s + 1) * self.state_dim]
+            }
+            _ => &[],
+        }
     }
-    obs[state_dim..].copy_from_slice(&goal);
-    Ok(())
 }
 
 /// How the goal enters the observation: metres, or standardised per axis

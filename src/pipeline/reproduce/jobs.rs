@@ -1,10 +1,11 @@
-//! pipeline::reproduce::jobs: the agent runs as child processes of this binary, at most `jobs` at
-//! a time, each writing its console output beside its log. A child dies with this process
-//! ([`die_with_parent`]); SIGINT or SIGTERM to this process alone is forwarded once, so every run
-//! checkpoints and closes its log; a resumed run that fails starts over once. Each child is
-//! waited for by a thread of its own, so a run that ends is seen at once (no sleep-polling).
+//! pipeline::reproduce::jobs: the agent runs as child processes of this binary, a lock-step group
+//! of runs each ([`super::layout::group_runs`]), at most `jobs` at a time, each writing its
+//! console output beside its logs. A child dies with this process ([`die_with_parent`]); SIGINT
+//! or SIGTERM to this process alone is forwarded once, so every run checkpoints and closes its
+//! log; a group that fails starts over once without its checkpoints. Each child is waited for
+//! by a thread of its own, so a group that ends is seen at once (no sleep-polling).
 
-use super::layout::{AgentRun, Layout};
+use super::layout::{Layout, RunGroup};
 use super::plan::train_agent_args;
 use super::ReproduceOptions;
 use anyhow::Context;
@@ -14,14 +15,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
 use std::time::Duration;
 
-/// One agent run to start.
+/// One group of agent runs to start (`train-agent ... --resume`: each run continues from its
+/// checkpoint if it has one).
 pub(super) struct Job {
-    /// Which run.
-    pub(super) run: AgentRun,
-    /// Continue it from its checkpoint (`--resume`).
-    pub(super) resume: bool,
-    /// Why it runs (for a person).
-    pub(super) why: String,
+    /// Which runs.
+    pub(super) group: RunGroup,
 }
 
 /// What the jobs did.
@@ -56,16 +54,17 @@ fn die_with_parent(cmd: &mut Command) {
     let _ = cmd;
 }
 
-/// One agent run in flight.
+/// One group in flight.
 struct Running {
-    run: AgentRun,
+    group: RunGroup,
     pid: u32,
-    resumed: bool,
+    /// Whether it was started again after a failure.
+    retried: bool,
 }
 
 /// Runs `jobs` (in order) as child processes, at most `opts.jobs` at a time; `pb` counts the
-/// finished ones. Returns when every started run has ended; after an interrupt nothing new
-/// starts.
+/// finished runs. Each child's rayon pool gets an equal share of the cores. Returns when every
+/// started group has ended; after an interrupt nothing new starts.
 pub(super) fn run_jobs(
     mut jobs: Vec<Job>,
     layout: &Layout,
@@ -76,18 +75,21 @@ pub(super) fn run_jobs(
 ) -> anyhow::Result<JobsOutcome> {
     jobs.reverse(); // pop() takes them in order
     let slots = opts.jobs.max(1);
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let threads = (cores / slots.min(jobs.len()).max(1)).max(1);
     let config_path = layout.config();
     let (done_tx, done_rx) = mpsc::channel::<(u64, std::io::Result<ExitStatus>)>();
     let mut next_id = 0u64;
-    let mut spawn = |run: &AgentRun, resume: bool| -> anyhow::Result<(u64, u32)> {
-        let console = layout.agent_console(run);
+    let mut spawn = |group: &RunGroup| -> anyhow::Result<(u64, u32)> {
+        let console = layout.group_console(group);
         let f = std::fs::File::create(&console)
             .with_context(|| format!("cannot create {}", console.display()))?;
         let f2 = f
             .try_clone()
             .with_context(|| format!("cannot reopen {}", console.display()))?;
         let mut cmd = Command::new(&opts.exe);
-        cmd.args(train_agent_args(Some(&config_path), layout, run, resume))
+        cmd.args(train_agent_args(Some(&config_path), layout, group))
+            .env("RAYON_NUM_THREADS", threads.to_string())
             .stdin(Stdio::null())
             .stdout(f)
             .stderr(f2);
@@ -110,19 +112,21 @@ pub(super) fn run_jobs(
     loop {
         while running.len() < slots && !interrupt.load(Ordering::SeqCst) {
             let Some(job) = jobs.pop() else { break };
+            let n = job.group.runs().len();
             say(&format!(
-                "train-agent: {} {} ({})",
-                if job.resume { "resuming" } else { "starting" },
-                job.run.name(),
-                job.why
+                "train-agent: starting {} ({} run{} in lock-step; output in {})",
+                job.group.name(),
+                n,
+                if n == 1 { "" } else { "s" },
+                layout.group_console(&job.group).display()
             ));
-            let (id, pid) = spawn(&job.run, job.resume)?;
+            let (id, pid) = spawn(&job.group)?;
             running.insert(
                 id,
                 Running {
-                    run: job.run,
+                    group: job.group,
                     pid,
-                    resumed: job.resume,
+                    retried: false,
                 },
             );
         }
@@ -139,9 +143,9 @@ pub(super) fn run_jobs(
             }
             forwarded = true;
         }
-        pb.set_message(format!("{} running", running.len()));
-        // Blocks until a run ends; the timeout only lets an interrupt (a flag set by the signal
-        // handler) be noticed.
+        pb.set_message(format!("{} processes running", running.len()));
+        // Blocks until a group ends; the timeout only lets an interrupt (a flag set by the
+        // signal handler) be noticed.
         let (id, status) = match done_rx.recv_timeout(Duration::from_millis(200)) {
             Ok(x) => x,
             Err(mpsc::RecvTimeoutError::Timeout) => continue,
@@ -152,33 +156,37 @@ pub(super) fn run_jobs(
         let r = running
             .remove(&id)
             .expect("every child waited for is running");
-        let status = status.context("waiting for a run")?;
-        let console = layout.agent_console(&r.run);
+        let status = status.context("waiting for a group of runs")?;
+        let console = layout.group_console(&r.group);
         if status.success() {
-            pb.inc(1);
+            pb.inc(r.group.runs().len() as u64);
         } else if interrupt.load(Ordering::SeqCst) {
-            // It closed its log as incomplete; the next reproduce resumes it.
-        } else if r.resumed {
-            // The checkpoint may be of other values ([reproduce] is part of its hash): start
-            // over once.
+            // Its runs closed their logs as incomplete; the next reproduce resumes them.
+        } else if !r.retried {
+            // A checkpoint may be of other values ([reproduce] is part of its hash, not of
+            // the freshness check): start over once without the checkpoints.
             say(&format!(
-                "train-agent: resuming {} failed (see {}); starting it from scratch",
-                r.run.name(),
+                "train-agent: {} failed (see {}); starting its unfinished runs from scratch",
+                r.group.name(),
                 console.display()
             ));
-            let (id, pid) = spawn(&r.run, false)?;
+            for run in r.group.runs() {
+                let ckpt = crate::pipeline::train_agent::checkpoint_path(&layout.agent_log(&run));
+                let _ = std::fs::remove_file(ckpt);
+            }
+            let (id, pid) = spawn(&r.group)?;
             running.insert(
                 id,
                 Running {
-                    run: r.run,
+                    group: r.group,
                     pid,
-                    resumed: false,
+                    retried: true,
                 },
             );
         } else {
             failed.push(format!(
                 "{} ({status}; its output is in {})",
-                r.run.name(),
+                r.group.name(),
                 console.display()
             ));
         }

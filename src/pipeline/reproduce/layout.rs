@@ -60,9 +60,10 @@ impl Layout {
     pub fn agent_log(&self, run: &AgentRun) -> PathBuf {
         self.agents().join(format!("{}.mcap", run.name()))
     }
-    /// The console output of one agent run's child process: `OUT/agents/AGENT_REWARD_sSEED.log`.
-    pub fn agent_console(&self, run: &AgentRun) -> PathBuf {
-        self.agents().join(format!("{}.log", run.name()))
+    /// The console output of one group's child process: `OUT/agents/NAME.log` with the
+    /// group's [`RunGroup::name`] (`AGENT_REWARD_sSEED.log` for a group of one run).
+    pub fn group_console(&self, group: &RunGroup) -> PathBuf {
+        self.agents().join(format!("{}.log", group.name()))
     }
     /// The report folder: `OUT/report`.
     pub fn report(&self) -> PathBuf {
@@ -107,4 +108,197 @@ pub fn agent_runs(cfg: &Config) -> Vec<AgentRun> {
         }
     }
     v
+}
+
+/// Agent runs that go in one `train-agent` process, in lock-step: every agent x reward x seed
+/// listed (in that order).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct RunGroup {
+    /// Its agents.
+    pub agents: Vec<AgentKind>,
+    /// Its rewards.
+    pub rewards: Vec<RewardKind>,
+    /// Its seeds.
+    pub seeds: Vec<u64>,
+}
+
+impl RunGroup {
+    /// Its runs, agents outermost, then rewards, then seeds.
+    pub fn runs(&self) -> Vec<AgentRun> {
+        let mut v = Vec::new();
+        for &agent in &self.agents {
+            for &reward in &self.rewards {
+                for &seed in &self.seeds {
+                    v.push(AgentRun {
+                        agent,
+                        reward,
+                        seed,
+                    });
+                }
+            }
+        }
+        v
+    }
+
+    /// `AGENTS_REWARDS_sSEEDS`, lists joined by `+` and the seeds as `--seeds` writes them
+    /// (`icac+cacla_sparse_s0-4`); a group of one run has the run's name.
+    pub fn name(&self) -> String {
+        let join = |v: Vec<String>| v.join("+");
+        format!(
+            "{}_{}_s{}",
+            join(self.agents.iter().map(|a| a.to_string()).collect()),
+            join(self.rewards.iter().map(|r| r.to_string()).collect()),
+            crate::seed::format_seed_list(&self.seeds)
+        )
+    }
+}
+
+/// Groups `runs` into processes of at most `per_process` runs (at least 1), each group every
+/// combination of its agents, rewards and seeds (what one `train-agent` command line says).
+/// Runs of the same seeds are grouped across agents and then rewards, and the seeds are split
+/// into as few groups as fit, of sizes that differ by at most one. Every run is in exactly
+/// one group.
+pub fn group_runs(runs: &[AgentRun], per_process: usize) -> Vec<RunGroup> {
+    let k = per_process.max(1);
+    // Each (agent, reward) cell and its seeds, in the order of first appearance.
+    let mut cells: Vec<((AgentKind, RewardKind), Vec<u64>)> = Vec::new();
+    for r in runs {
+        match cells.iter_mut().find(|(c, _)| *c == (r.agent, r.reward)) {
+            Some((_, seeds)) => seeds.push(r.seed),
+            None => cells.push(((r.agent, r.reward), vec![r.seed])),
+        }
+    }
+    // Cells with the same seeds and reward: one set of agents; then the same seeds and
+    // agents: one set of rewards.
+    let mut by_reward: Vec<(Vec<u64>, RewardKind, Vec<AgentKind>)> = Vec::new();
+    for ((agent, reward), seeds) in cells {
+        match by_reward
+            .iter_mut()
+            .find(|(s, r, _)| *s == seeds && *r == reward)
+        {
+            Some((_, _, agents)) => agents.push(agent),
+            None => by_reward.push((seeds, reward, vec![agent])),
+        }
+    }
+    let mut products: Vec<RunGroup> = Vec::new();
+    for (seeds, reward, agents) in by_reward {
+        match products
+            .iter_mut()
+            .find(|g| g.seeds == seeds && g.agents == agents)
+        {
+            Some(g) => g.rewards.push(reward),
+            None => products.push(RunGroup {
+                agents,
+                rewards: vec![reward],
+                seeds,
+            }),
+        }
+    }
+    // Split each product to fit: rewards apart, then agents apart, then seeds in even chunks.
+    let mut groups = Vec::new();
+    for g in products {
+        let rewards: Vec<Vec<RewardKind>> = if g.agents.len() * g.rewards.len() > k {
+            g.rewards.iter().map(|&r| vec![r]).collect()
+        } else {
+            vec![g.rewards.clone()]
+        };
+        for rewards in rewards {
+            for agents in g.agents.chunks(k / rewards.len()).map(<[_]>::to_vec) {
+                let per_seed = agents.len() * rewards.len();
+                let chunks = g.seeds.len().div_ceil((k / per_seed).max(1));
+                let (base, extra) = (g.seeds.len() / chunks, g.seeds.len() % chunks);
+                let mut at = 0;
+                for c in 0..chunks {
+                    let n = base + usize::from(c < extra);
+                    groups.push(RunGroup {
+                        agents: agents.clone(),
+                        rewards: rewards.clone(),
+                        seeds: g.seeds[at..at + n].to_vec(),
+                    });
+                    at += n;
+                }
+            }
+        }
+    }
+    groups
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn check(runs: &[AgentRun], k: usize) -> Vec<RunGroup> {
+        let groups = group_runs(runs, k);
+        let mut seen: Vec<AgentRun> = groups.iter().flat_map(RunGroup::runs).collect();
+        assert!(
+            groups.iter().all(|g| g.runs().len() <= k.max(1)),
+            "{groups:?}"
+        );
+        assert!(groups.iter().all(|g| !g.runs().is_empty()), "{groups:?}");
+        let key = |r: &AgentRun| (r.agent, r.reward, r.seed);
+        seen.sort_by_key(key);
+        let mut want = runs.to_vec();
+        want.sort_by_key(key);
+        assert_eq!(seen, want, "every run exactly once");
+        groups
+    }
+
+    #[test]
+    fn runs_group_into_even_cross_products_of_at_most_k() {
+        let paper = agent_runs(&Config::default());
+        assert_eq!(paper.len(), 60);
+        let g = check(&paper, 32);
+        assert_eq!(g.len(), 2, "{g:?}");
+        assert!(g
+            .iter()
+            .all(|g| g.runs().len() == 30 && g.agents.len() == 3));
+        assert_eq!(g[0].seeds, [0, 1, 2, 3, 4]);
+        assert_eq!(g[0].name(), "random+cacla+icac_dense+sparse_s0-4");
+        assert_eq!(check(&paper, 60).len(), 1);
+        assert_eq!(check(&paper, 1000).len(), 1);
+        // One run a process: the groups are the runs, in order.
+        let one = check(&paper, 1);
+        assert_eq!(one.len(), 60);
+        assert_eq!(one[0].runs(), [paper[0]]);
+        assert_eq!(one[0].name(), paper[0].name());
+        // Fewer than one seed's runs per process: rewards, then agents, apart.
+        let g = check(&paper, 4);
+        assert!(g
+            .iter()
+            .all(|g| g.rewards.len() == 1 && g.runs().len() <= 4));
+        let g = check(&paper, 2);
+        assert!(g.iter().all(|g| g.runs().len() == 2), "{g:?}");
+        assert_eq!(g.len(), 30);
+        // 11 seeds of 6 runs in processes of 32: 3 groups of 4, 4 and 3 seeds.
+        let mut cfg = Config::default();
+        cfg.reproduce.seeds = 11;
+        let g = check(&agent_runs(&cfg), 32);
+        let sizes: Vec<usize> = g.iter().map(|g| g.seeds.len()).collect();
+        assert_eq!(sizes, [4, 4, 3]);
+    }
+
+    #[test]
+    fn a_partial_set_of_runs_groups_only_what_is_there() {
+        // What is left after some runs were up to date: icac seeds 0-9 sparse, cacla 3 and 7.
+        let mut runs: Vec<AgentRun> = (0..10)
+            .map(|seed| AgentRun {
+                agent: AgentKind::Icac,
+                reward: RewardKind::Sparse,
+                seed,
+            })
+            .collect();
+        for seed in [3, 7] {
+            runs.push(AgentRun {
+                agent: AgentKind::Cacla,
+                reward: RewardKind::Dense,
+                seed,
+            });
+        }
+        let g = check(&runs, 32);
+        assert_eq!(g.len(), 2, "{g:?}");
+        assert_eq!(g[1].name(), "cacla_dense_s3,7");
+        check(&runs, 3);
+        check(&runs, 1);
+        assert!(group_runs(&[], 8).is_empty());
+    }
 }

@@ -26,7 +26,9 @@ pub use freshness::{
     agent_freshness, config_difference, frames_freshness, sfa_freshness, Freshness, AGENT_SECTIONS,
     FRAMES_SECTIONS, RANDOM_SECTIONS, SFA_SECTIONS,
 };
-pub use layout::{agent_runs, heldout_config, heldout_seed, AgentRun, Layout};
+pub use layout::{
+    agent_runs, group_runs, heldout_config, heldout_seed, AgentRun, Layout, RunGroup,
+};
 pub use plan::{plan, shell_quote, train_agent_args};
 
 use crate::config::Config;
@@ -41,13 +43,19 @@ use std::time::Duration;
 pub struct ReproduceOptions {
     /// The output folder.
     pub out: PathBuf,
-    /// At most this many agent runs at a time (child processes).
+    /// At most this many child processes at a time, each a lock-step group of runs.
     pub jobs: usize,
+    /// At most this many agent runs in one child process ([`group_runs`]).
+    pub per_process: usize,
     /// The `sfa-icac` binary the agent runs are started with.
     pub exe: PathBuf,
     /// The command line, for the record.
     pub command: String,
 }
+
+/// Agent runs per child process by default ([`ReproduceOptions::per_process`]): measured
+/// (docs/PERFORMANCE.md) as what gives the most steps/s per core on the paper's config.
+pub const DEFAULT_RUNS_PER_PROCESS: usize = 32;
 
 /// What one stage did.
 #[derive(Clone, Debug)]
@@ -275,18 +283,20 @@ pub fn reproduce(
     let mut pending = Vec::new();
     let mut up_to_date = 0usize;
     for run in &runs {
-        match agent_freshness(&layout.agent_log(run), run, cfg, &model_hash) {
+        let log = layout.agent_log(run);
+        match agent_freshness(&log, run, cfg, &model_hash) {
             Freshness::UpToDate => up_to_date += 1,
-            Freshness::Resume(why) => pending.push(Job {
-                run: *run,
-                resume: true,
-                why,
-            }),
-            Freshness::Stale(why) => pending.push(Job {
-                run: *run,
-                resume: false,
-                why,
-            }),
+            Freshness::Resume(why) => {
+                say(&format!("train-agent: {} resumes ({why})", run.name()));
+                pending.push(*run);
+            }
+            Freshness::Stale(why) => {
+                // Remade from the start: a checkpoint of it is of other values, or of a log
+                // that is gone.
+                let _ = std::fs::remove_file(crate::pipeline::train_agent::checkpoint_path(&log));
+                say(&format!("train-agent: {} runs ({why})", run.name()));
+                pending.push(*run);
+            }
         }
     }
     pb.set_position(up_to_date as u64);
@@ -295,7 +305,11 @@ pub fn reproduce(
             .with_context(|| format!("cannot create {}", layout.agents().display()))?;
     }
     let to_run = pending.len();
-    let failed = jobs::run_jobs(pending, &layout, opts, interrupt, &pb, say)?.failed;
+    let groups: Vec<Job> = group_runs(&pending, opts.per_process)
+        .into_iter()
+        .map(|group| Job { group })
+        .collect();
+    let failed = jobs::run_jobs(groups, &layout, opts, interrupt, &pb, say)?.failed;
     pb.finish_with_message("done");
     if !failed.is_empty() {
         bail!(

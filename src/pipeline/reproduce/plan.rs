@@ -1,7 +1,7 @@
 //! pipeline::reproduce::plan: the steps of `reproduce` as shell lines (`sfa-icac plan`), each
 //! runnable as it is elsewhere (GNU parallel, Slurm), with outputs exactly what `reproduce` makes.
 
-use super::layout::{agent_runs, heldout_config, AgentRun, Layout};
+use super::layout::{agent_runs, group_runs, heldout_config, Layout, RunGroup};
 use crate::config::Config;
 use std::path::Path;
 
@@ -29,37 +29,35 @@ fn path_str(p: &Path) -> String {
     p.display().to_string()
 }
 
-/// The arguments (after the binary) of one agent run's `train-agent` command.
-pub fn train_agent_args(
-    config: Option<&Path>,
-    layout: &Layout,
-    run: &AgentRun,
-    resume: bool,
-) -> Vec<String> {
+/// The arguments (after the binary) of one group's `train-agent` command: its runs in
+/// lock-step, each logging to `OUT/agents/AGENT_REWARD_sSEED.mcap`. It always passes
+/// `--resume`: run again (a requeued cluster task, a rerun of the same line), it continues each
+/// run from its checkpoint, leaves a complete log as it is, and starts the others.
+pub fn train_agent_args(config: Option<&Path>, layout: &Layout, group: &RunGroup) -> Vec<String> {
     let mut a = vec!["train-agent".to_string()];
     if let Some(c) = config {
         a.extend(["--config".into(), path_str(c)]);
     }
+    let list = |v: Vec<String>| v.join(",");
     a.extend([
-        "--seed".into(),
-        run.seed.to_string(),
         "--agent".into(),
-        run.agent.to_string(),
+        list(group.agents.iter().map(|x| x.to_string()).collect()),
         "--reward".into(),
-        run.reward.to_string(),
+        list(group.rewards.iter().map(|x| x.to_string()).collect()),
+        "--seeds".into(),
+        crate::seed::format_seed_list(&group.seeds),
         "--sfa".into(),
         path_str(&layout.model()),
-        "--out".into(),
-        path_str(&layout.agent_log(run)),
+        "--out-dir".into(),
+        path_str(&layout.agents()),
+        "--resume".into(),
     ]);
-    if resume {
-        a.push("--resume".into());
-    }
     a
 }
 
 /// One shell command per step, in order: collect, collect held-out, train-sfa, one `train-agent`
-/// per run, eval. `exe` is the binary; `config` the config file (`None`: the built-in default).
+/// per group of at most `per_process` runs ([`group_runs`]), eval. `exe` is the binary; `config`
+/// the config file (`None`: the built-in default).
 /// `overrides` are the `--set KEY=VALUE` arguments, repeated on every line that reads the
 /// config. Each line passes `--seed` explicitly, so the lines are exactly what `reproduce` runs.
 pub fn plan(
@@ -68,6 +66,7 @@ pub fn plan(
     overrides: &[String],
     out: &Path,
     exe: &str,
+    per_process: usize,
 ) -> Vec<String> {
     let layout = Layout::new(out);
     let exe = exe.to_string();
@@ -114,8 +113,8 @@ pub fn plan(
         path_str(&layout.model()),
     ]);
     lines.push(with(w));
-    for run in agent_runs(cfg) {
-        let mut w = train_agent_args(config, &layout, &run, false);
+    for group in group_runs(&agent_runs(cfg), per_process) {
+        let mut w = train_agent_args(config, &layout, &group);
         w.extend(sets.iter().cloned());
         lines.push(with(w));
     }
@@ -135,15 +134,28 @@ mod tests {
     use crate::pipeline::reproduce::heldout_seed;
 
     #[test]
-    fn plan_has_one_line_per_step() {
+    fn plan_has_one_line_per_step_and_group() {
         let cfg = Config::default();
-        let lines = plan(&cfg, None, &[], Path::new("runs x"), "sfa-icac");
+        let lines = plan(&cfg, None, &[], Path::new("runs x"), "sfa-icac", 1);
         assert_eq!(lines.len(), 3 + 60 + 1);
         assert!(lines[3].contains("'runs x/sfa.model'"), "{}", lines[3]);
+        assert!(
+            lines[3].contains("--agent random --reward dense --seeds 0 ")
+                && lines[3].ends_with("--out-dir 'runs x/agents' --resume"),
+            "{}",
+            lines[3]
+        );
+        let lines = plan(&cfg, None, &[], Path::new("runs"), "sfa-icac", 32);
+        assert_eq!(lines.len(), 3 + 2 + 1);
+        assert!(
+            lines[4].contains("--agent random,cacla,icac --reward dense,sparse --seeds 5-9 "),
+            "{}",
+            lines[4]
+        );
         assert!(lines[1].contains(&format!("--seed {}", heldout_seed(0))));
         // --set overrides travel with every line that reads the config (all but eval)
         let sets = ["agent.cacla.sigma=0.5".to_string()];
-        let lines = plan(&cfg, None, &sets, Path::new("runs"), "sfa-icac");
+        let lines = plan(&cfg, None, &sets, Path::new("runs"), "sfa-icac", 32);
         let (last, steps) = lines.split_last().unwrap();
         for l in steps {
             assert!(l.contains("--set agent.cacla.sigma=0.5"), "{l}");

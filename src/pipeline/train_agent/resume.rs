@@ -70,8 +70,8 @@ pub(super) struct Checkpointer<'a> {
     pub(super) path: PathBuf,
     pub(super) opts: &'a TrainAgentOptions,
     pub(super) cfg: &'a Config,
-    /// What the run observes through ([`super::Setup::sfa_hash`]).
-    pub(super) sfa_hash: &'a str,
+    /// What the run observes through ([`super::run::Checked::sfa_hash`]).
+    pub(super) sfa_hash: String,
 }
 
 impl Checkpointer<'_> {
@@ -91,7 +91,7 @@ impl Checkpointer<'_> {
             reward: self.opts.reward,
             seed: self.cfg.seed,
             config_hash: self.cfg.hash(),
-            sfa_hash: self.sfa_hash.to_string(),
+            sfa_hash: self.sfa_hash.clone(),
             episodes_done,
             wall_time,
             env: env.state(),
@@ -232,6 +232,34 @@ impl Resume {
             stale_temp,
         })
     }
+}
+
+/// With `--resume`, a run that has no checkpoint but whose log is already complete is left as
+/// it is. Complete means: its record says so, it is this run (agent, reward, observation, the
+/// same config, the same SFA model: `model_hash`, `None` for a run that observes no
+/// features), and it reads back completely with every episode. Gives the log's size.
+pub(super) fn complete_log(
+    opts: &TrainAgentOptions,
+    cfg: &Config,
+    model_hash: Option<&str>,
+) -> Option<u64> {
+    let file = LogFile::open(&opts.out).ok()?;
+    let record = file.record().ok()?;
+    let crate::provenance::Output::Agent(a) = &record.output else {
+        return None;
+    };
+    let observation = (opts.agent != AgentKind::Random).then_some(opts.observation);
+    let this_run = record.complete
+        && record.provenance.config_hash == cfg.hash()
+        && a.agent == opts.agent
+        && a.reward == opts.reward
+        && a.observation == observation
+        && a.error.is_none()
+        && a.sfa_model_hash.as_deref() == model_hash
+        && a.episodes == cfg.agent.episodes as u64;
+    let episodes = file.read_all_counting(TOPIC_EPISODE).ok()?;
+    (this_run && episodes == cfg.agent.episodes as u64)
+        .then(|| std::fs::metadata(&opts.out).map(|m| m.len()).unwrap_or(0))
 }
 
 /// Removes the temporary files that earlier runs of `out` killed outright left behind (of the
