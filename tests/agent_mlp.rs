@@ -218,3 +218,123 @@ fn weighted_step_equals_a_plain_step_on_the_weighted_samples() {
     );
     assert_eq!(c.params(), net.params());
 }
+
+/// The minibatch passes, written as the plain loops they replace: each output `b_j + W_j0 a_0 +
+/// W_j1 a_1 + ...` in that order, each weight gradient the 8-accumulator dot product, each bias
+/// gradient a sum in sample order, each lower delta `sum_j` in `j` order times `1 - a^2`.
+fn plain_passes(net: &Mlp, x: &[f32], d_out: &[f32], batch: usize) -> (Vec<f32>, Vec<f32>) {
+    fn dot8(a: &[f32], b: &[f32]) -> f32 {
+        let mut acc = [0.0f32; 8];
+        let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+        let (ra, rb) = (ca.remainder(), cb.remainder());
+        for (x, y) in ca.zip(cb) {
+            for k in 0..8 {
+                acc[k] += x[k] * y[k];
+            }
+        }
+        let mut tail = 0.0;
+        for (x, y) in ra.iter().zip(rb) {
+            tail += x * y;
+        }
+        ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
+    }
+    let sizes = net.sizes().to_vec();
+    let n = sizes.len() - 1;
+    let mut offsets = vec![0];
+    for l in 0..n {
+        offsets.push(offsets[l] + sizes[l] * sizes[l + 1] + sizes[l + 1]);
+    }
+    let p = net.params();
+    let layer = |l: usize| {
+        let (o, wn) = (offsets[l], sizes[l] * sizes[l + 1]);
+        (&p[o..o + wn], &p[o + wn..o + wn + sizes[l + 1]])
+    };
+    let mut acts: Vec<Vec<f32>> = Vec::new();
+    for l in 0..n {
+        let (w, b) = layer(l);
+        let input = if l == 0 { x } else { &acts[l - 1][..] };
+        let (ni, no) = (sizes[l], sizes[l + 1]);
+        let mut out = vec![0.0f32; no * batch];
+        for j in 0..no {
+            for s in 0..batch {
+                let mut z = b[j];
+                for i in 0..ni {
+                    z += w[j * ni + i] * input[i * batch + s];
+                }
+                out[j * batch + s] = if l + 1 < n {
+                    sfa_icac::agent::mlp::tanh_approx(z)
+                } else {
+                    z
+                };
+            }
+        }
+        acts.push(out);
+    }
+    let mut grad = vec![0.0f32; p.len()];
+    let mut delta = d_out.to_vec();
+    for l in (0..n).rev() {
+        let (w, _) = layer(l);
+        let (ni, no) = (sizes[l], sizes[l + 1]);
+        let input = if l == 0 { x } else { &acts[l - 1][..] };
+        let o = offsets[l];
+        for j in 0..no {
+            let drow = &delta[j * batch..(j + 1) * batch];
+            for i in 0..ni {
+                grad[o + j * ni + i] = dot8(drow, &input[i * batch..(i + 1) * batch]);
+            }
+            grad[o + ni * no + j] = drow.iter().sum();
+        }
+        if l > 0 {
+            let a = &acts[l - 1];
+            let mut below = vec![0.0f32; ni * batch];
+            for i in 0..ni {
+                for s in 0..batch {
+                    let mut z = 0.0f32;
+                    for j in 0..no {
+                        z += w[j * ni + i] * delta[j * batch + s];
+                    }
+                    let ai = a[i * batch + s];
+                    below[i * batch + s] = z * (1.0 - ai * ai);
+                }
+            }
+            delta = below;
+        }
+    }
+    (acts.pop().unwrap(), grad)
+}
+
+#[test]
+fn minibatch_passes_are_bit_for_bit_the_plain_loops() {
+    // The paper's critic at its batch, and shapes whose outputs and samples do not fill the
+    // kernels' blocks of 4 outputs x 16 samples.
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    for (sizes, batch) in [
+        (&[19, 20, 1][..], 1000),
+        (&[7, 9, 6, 3][..], 37),
+        (&[5, 4, 2][..], 16),
+        (&[5, 4, 2][..], 15),
+        (&[3, 17, 1][..], 1),
+    ] {
+        let mut net = Mlp::new(sizes, &mut rng).unwrap();
+        // Biases start at 0: random ones, so that where a sum starts matters.
+        for p in net.params_mut() {
+            *p = rng.random_range(-1.0..1.0);
+        }
+        let x = random_vec(&mut rng, sizes[0] * batch, 2.0);
+        let d = random_vec(&mut rng, sizes[sizes.len() - 1] * batch, 1.0);
+        let mut ws = BatchWorkspace::new(&net, batch);
+        let y = net.forward_batch(&x, batch, &mut ws).to_vec();
+        net.backward_batch(&x, &d, &mut ws);
+        let (py, pg) = plain_passes(&net, &x, &d, batch);
+        // The first value whose bits differ (none).
+        let differ = |a: &[f32], b: &[f32]| {
+            assert_eq!(a.len(), b.len());
+            a.iter()
+                .zip(b)
+                .position(|(x, y)| x.to_bits() != y.to_bits())
+                .map(|k| (k, a[k], b[k]))
+        };
+        assert_eq!(differ(&y, &py), None, "{sizes:?} x {batch}: outputs");
+        assert_eq!(differ(ws.grad(), &pg), None, "{sizes:?} x {batch}: gradients");
+    }
+}

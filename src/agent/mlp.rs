@@ -11,6 +11,7 @@
 //! `tanh` is a rational approximation ([`tanh_approx`], max abs error ~1e-7 against
 //! `f32::tanh`) because libm's `tanhf` dominated the batch-1000 critic update.
 
+use multiversion::multiversion;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -84,7 +85,7 @@ pub fn tanh_approx(x: f32) -> f32 {
 }
 
 /// `tanh` in place over a slice.
-#[inline]
+#[inline(always)]
 fn tanh_slice(v: &mut [f32]) {
     for x in v.iter_mut() {
         *x = tanh_approx(*x);
@@ -93,7 +94,7 @@ fn tanh_slice(v: &mut [f32]) {
 
 /// Dot product with 8 independent accumulators (lets the compiler vectorise without
 /// reassociating a single sum; the result is deterministic).
-#[inline]
+#[inline(always)]
 pub(crate) fn dot(a: &[f32], b: &[f32]) -> f32 {
     debug_assert_eq!(a.len(), b.len());
     let mut acc = [0.0f32; 8];
@@ -113,7 +114,7 @@ pub(crate) fn dot(a: &[f32], b: &[f32]) -> f32 {
 }
 
 /// `y += a * x`.
-#[inline]
+#[inline(always)]
 fn axpy(a: f32, x: &[f32], y: &mut [f32]) {
     for (yi, xi) in y.iter_mut().zip(x) {
         *yi += a * xi;
@@ -121,7 +122,7 @@ fn axpy(a: f32, x: &[f32], y: &mut [f32]) {
 }
 
 /// `p -= lr * g`.
-#[inline]
+#[inline(always)]
 fn sgd_slice(p: &mut [f32], g: &[f32], lr: f32) {
     for (pi, gi) in p.iter_mut().zip(g) {
         *pi -= lr * gi;
@@ -360,36 +361,9 @@ impl Mlp {
         let n = self.n_layers();
         for l in 0..n {
             let (w, b) = self.layer(l);
-            let n_in = self.sizes[l];
             let (prev, cur) = ws.acts.split_at_mut(l);
             let input: &[f32] = if l == 0 { x } else { &prev[l - 1] };
-            let out = &mut cur[0];
-            // Z[j, :] = b_j + sum_i W_ji A[i, :], in register-resident chunks of 8 samples
-            for (j, zrow) in out.chunks_exact_mut(batch).enumerate() {
-                let wj = &w[j * n_in..(j + 1) * n_in];
-                let full = batch - batch % 8;
-                for c in (0..full).step_by(8) {
-                    let mut acc = [b[j]; 8];
-                    for (i, &wji) in wj.iter().enumerate() {
-                        let xr = &input[i * batch + c..i * batch + c + 8];
-                        for k in 0..8 {
-                            acc[k] += wji * xr[k];
-                        }
-                    }
-                    zrow[c..c + 8].copy_from_slice(&acc);
-                }
-                zrow[full..].fill(b[j]);
-                for (i, &wji) in wj.iter().enumerate() {
-                    axpy(
-                        wji,
-                        &input[i * batch + full..(i + 1) * batch],
-                        &mut zrow[full..],
-                    );
-                }
-            }
-            if l + 1 < n {
-                tanh_slice(out);
-            }
+            layer_forward_batch(w, b, input, &mut cur[0], self.sizes[l], batch, l + 1 < n);
         }
         &ws.acts[n - 1]
     }
@@ -419,32 +393,11 @@ impl Mlp {
             let input: &[f32] = if l == 0 { x } else { &ws.acts[l - 1] };
             let (gw, gb) = ws.grad[o..o + n_in * n_out + n_out].split_at_mut(n_in * n_out);
             let (lower, upper) = ws.deltas.split_at_mut(l);
-            let delta = &upper[0];
-            // dL/dW_ji = sum_b delta[j, b] a[i, b] ; dL/db_j = sum_b delta[j, b]
-            for (j, drow) in delta.chunks_exact(batch).enumerate() {
-                for (i, arow) in input.chunks_exact(batch).enumerate() {
-                    gw[j * n_in + i] = dot(drow, arow);
-                }
-                gb[j] = drow.iter().sum();
-            }
-            if l > 0 {
-                // dL/dA[i, :] = sum_j W_ji delta[j, :], then * (1 - A^2) (tanh derivative)
-                let d_prev = &mut lower[l - 1];
-                let a_prev = &ws.acts[l - 1];
-                for (i, (prow, arow)) in d_prev
-                    .chunks_exact_mut(batch)
-                    .zip(a_prev.chunks_exact(batch))
-                    .enumerate()
-                {
-                    prow.fill(0.0);
-                    for (j, drow) in delta.chunks_exact(batch).enumerate() {
-                        axpy(w[j * n_in + i], drow, prow);
-                    }
-                    for (d, a) in prow.iter_mut().zip(arow) {
-                        *d *= 1.0 - a * a;
-                    }
-                }
-            }
+            let below = match l {
+                0 => None,
+                _ => Some((&mut lower[l - 1][..], &ws.acts[l - 1][..])),
+            };
+            layer_backprop_batch(w, input, &upper[0], gw, gb, below, n_in, batch);
         }
     }
 
@@ -517,6 +470,150 @@ impl Mlp {
         self.backprop_batch(x, ws);
         sgd_slice(&mut self.params, &ws.grad, lr);
         loss * inv
+    }
+}
+
+/// Samples per register block of the minibatch kernels (one AVX-512 register of f32).
+const LANES: usize = 16;
+
+/// One layer of [`Mlp::forward_batch`]: `out[j, :] = b_j + sum_i W_ji input[i, :]` over a
+/// feature-major batch (`input`: `n_in` rows of `batch`), then tanh when `hidden`.
+///
+/// Blocks of 4 outputs x 16 samples stay in registers while the inputs stream past, one load of
+/// each input row per block. Each output is still `b_j`, then `+ W_j0 a_0`, `+ W_j1 a_1`, ... in
+/// that order, whatever the blocking, so the bits are those of the plain loop.
+///
+/// Compiled three times, for AVX-512, AVX2 and the baseline, and chosen at run time by the
+/// CPU (the `multiversion` crate): only the vector width differs. Every sum is written out in
+/// the order the code gives, and Rust never fuses a multiply and an add on its own, so each
+/// version gives the same bits.
+#[multiversion(targets("x86_64+avx512f+avx512vl+avx512bw+avx512dq", "x86_64+avx2+fma"))]
+fn layer_forward_batch(
+    w: &[f32],
+    b: &[f32],
+    input: &[f32],
+    out: &mut [f32],
+    n_in: usize,
+    batch: usize,
+    hidden: bool,
+) {
+    let n_out = b.len();
+    let mut j = 0;
+    while j < n_out {
+        let jn = if n_out - j >= 4 { 4 } else { 1 };
+        let rows = &mut out[j * batch..(j + jn) * batch];
+        let wb = &w[j * n_in..(j + jn) * n_in];
+        match jn {
+            4 => forward_block::<4>(wb, &b[j..j + 4], input, rows, n_in, batch),
+            _ => forward_block::<1>(wb, &b[j..j + 1], input, rows, n_in, batch),
+        }
+        j += jn;
+    }
+    if hidden {
+        tanh_slice(out);
+    }
+}
+
+/// `J` outputs of [`layer_forward_batch`] (`w`: their `J` weight rows, `out`: their `J` rows).
+#[inline(always)]
+fn forward_block<const J: usize>(
+    w: &[f32],
+    b: &[f32],
+    input: &[f32],
+    out: &mut [f32],
+    n_in: usize,
+    batch: usize,
+) {
+    let full = batch - batch % LANES;
+    for c in (0..full).step_by(LANES) {
+        let mut acc = [[0f32; LANES]; J];
+        for (r, &bj) in acc.iter_mut().zip(b) {
+            *r = [bj; LANES];
+        }
+        for i in 0..n_in {
+            let x: &[f32; LANES] = input[i * batch + c..i * batch + c + LANES]
+                .try_into()
+                .expect("LANES samples");
+            for (jj, r) in acc.iter_mut().enumerate() {
+                let wji = w[jj * n_in + i];
+                for k in 0..LANES {
+                    r[k] += wji * x[k];
+                }
+            }
+        }
+        for (jj, r) in acc.iter().enumerate() {
+            out[jj * batch + c..jj * batch + c + LANES].copy_from_slice(r);
+        }
+    }
+    for jj in 0..J {
+        let zrow = &mut out[jj * batch + full..(jj + 1) * batch];
+        zrow.fill(b[jj]);
+        for i in 0..n_in {
+            axpy(
+                w[jj * n_in + i],
+                &input[i * batch + full..(i + 1) * batch],
+                zrow,
+            );
+        }
+    }
+}
+
+/// One layer of [`Mlp::backward_batch`]: from this layer's deltas (`delta`, `n_out` rows of
+/// `batch`) and its input, the gradients `gw` (`dL/dW_ji = sum_b delta[j, b] input[i, b]`) and
+/// `gb`, and for a layer below (`below`: its deltas to fill and its tanh outputs) the deltas
+/// `dL/dA[i, :] = sum_j W_ji delta[j, :] * (1 - A^2)`. Compiled per CPU as
+/// [`layer_forward_batch`], with the same bits on each; each sum in the same order as the plain
+/// loops (`dot`'s, `j` ascending).
+#[allow(clippy::too_many_arguments)]
+#[multiversion(targets("x86_64+avx512f+avx512vl+avx512bw+avx512dq", "x86_64+avx2+fma"))]
+fn layer_backprop_batch(
+    w: &[f32],
+    input: &[f32],
+    delta: &[f32],
+    gw: &mut [f32],
+    gb: &mut [f32],
+    below: Option<(&mut [f32], &[f32])>,
+    n_in: usize,
+    batch: usize,
+) {
+    // dL/dW_ji = sum_b delta[j, b] a[i, b] ; dL/db_j = sum_b delta[j, b]
+    for (j, drow) in delta.chunks_exact(batch).enumerate() {
+        for (i, arow) in input.chunks_exact(batch).enumerate() {
+            gw[j * n_in + i] = dot(drow, arow);
+        }
+        gb[j] = drow.iter().sum();
+    }
+    if let Some((d_prev, a_prev)) = below {
+        // dL/dA[i, :] = sum_j W_ji delta[j, :] (j ascending), then * (1 - A^2) (tanh
+        // derivative); blocks of 16 samples of one row in registers while the deltas stream.
+        let n_out = delta.len() / batch;
+        let full = batch - batch % LANES;
+        for (i, (prow, arow)) in d_prev
+            .chunks_exact_mut(batch)
+            .zip(a_prev.chunks_exact(batch))
+            .enumerate()
+        {
+            for c in (0..full).step_by(LANES) {
+                let mut acc = [0f32; LANES];
+                for j in 0..n_out {
+                    let wji = w[j * n_in + i];
+                    let d: &[f32; LANES] = delta[j * batch + c..j * batch + c + LANES]
+                        .try_into()
+                        .expect("LANES samples");
+                    for k in 0..LANES {
+                        acc[k] += wji * d[k];
+                    }
+                }
+                prow[c..c + LANES].copy_from_slice(&acc);
+            }
+            prow[full..].fill(0.0);
+            for (j, drow) in delta.chunks_exact(batch).enumerate() {
+                axpy(w[j * n_in + i], &drow[full..], &mut prow[full..]);
+            }
+            for (d, a) in prow.iter_mut().zip(arow) {
+                *d *= 1.0 - a * a;
+            }
+        }
     }
 }
 

@@ -42,6 +42,9 @@ pub struct ReplayBuffer {
     /// Sampled slot indices (scratch).
     #[serde(skip)]
     idx: Vec<u32>,
+    /// The sampled rows, copied side by side before they are transposed (scratch).
+    #[serde(skip)]
+    rows: Vec<f32>,
 }
 
 /// A sampled minibatch, feature-major: `obs[i * len + b]` is feature `i` of sample `b`.
@@ -99,6 +102,7 @@ impl ReplayBuffer {
             stores_intrinsic: false,
             intrinsic: Vec::new(),
             idx: Vec::new(),
+            rows: Vec::new(),
         })
     }
 
@@ -233,8 +237,22 @@ impl ReplayBuffer {
             self.idx.extend((0..n).map(|_| rng.random_range(0..len)));
         }
         let (d, a, r) = (self.obs_dim, self.action_dim, self.row_len());
+        // Two passes: first the rows, side by side (independent loads of random rows of a
+        // buffer far larger than the caches, which the CPU overlaps), then the transpose from
+        // there, in cache. One pass that scatters each row as it arrives stalls on every miss.
+        // The row PREFETCH samples ahead is touched first (its first and last float), so that
+        // its cache misses are under way while this row is copied.
+        const PREFETCH: usize = 8;
+        self.rows.clear();
         for (b, &i) in self.idx.iter().enumerate() {
-            let row = &self.data[i as usize * r..(i as usize + 1) * r];
+            if let Some(&ahead) = self.idx.get(b + PREFETCH) {
+                let at = ahead as usize * r;
+                std::hint::black_box((self.data[at], self.data[at + r - 1]));
+            }
+            self.rows
+                .extend_from_slice(&self.data[i as usize * r..(i as usize + 1) * r]);
+        }
+        for (b, row) in self.rows.chunks_exact(r).enumerate() {
             // scatter into feature-major rows
             for (f, &v) in row[..d].iter().enumerate() {
                 mb.obs[f * n + b] = v;
@@ -247,8 +265,10 @@ impl ReplayBuffer {
             }
             mb.rewards[b] = row[2 * d + a];
             mb.terminals[b] = row[2 * d + a + 1];
-            if self.stores_intrinsic {
-                mb.intrinsic[b] = self.intrinsic[i as usize];
+        }
+        if self.stores_intrinsic {
+            for (v, &i) in mb.intrinsic.iter_mut().zip(&self.idx) {
+                *v = self.intrinsic[i as usize];
             }
         }
     }
