@@ -335,6 +335,10 @@ fn minibatch_passes_are_bit_for_bit_the_plain_loops() {
                 .map(|k| (k, a[k], b[k]))
         };
         assert_eq!(differ(&y, &py), None, "{sizes:?} x {batch}: outputs");
-        assert_eq!(differ(ws.grad(), &pg), None, "{sizes:?} x {batch}: gradients");
+        assert_eq!(
+            differ(ws.grad(), &pg),
+            None,
+            "{sizes:?} x {batch}: gradients"
+        );
     }
 }

@@ -11,6 +11,7 @@ use crate::render::{arm::arm_boxes, BoxInstance, Renderer};
 use crate::sfa::{SfaForward, SfaNetwork};
 use anyhow::{bail, Context};
 use std::path::Path;
+use std::time::{Duration, Instant};
 
 /// Oracle state of [`crate::agent::Observation::Joints`].
 pub(crate) fn joint_state(joints: [f32; 3], out: &mut [f32]) {
@@ -123,7 +124,8 @@ impl SharedObserver {
 
     /// Serves one tick: renders every frame asked for in one batch, then the features of those
     /// that want them. `needs[i]` is run i's request (`None`: nothing to observe this tick).
-    pub(crate) fn serve(&mut self, needs: &[Option<Need>]) -> anyhow::Result<()> {
+    /// Gives the time the render took.
+    pub(crate) fn serve(&mut self, needs: &[Option<Need>]) -> anyhow::Result<Duration> {
         self.slot.clear();
         self.slot.resize(needs.len(), None);
         self.scratch.clear();
@@ -140,17 +142,23 @@ impl SharedObserver {
             }
         }
         if self.scratch.is_empty() {
-            return Ok(());
+            return Ok(Duration::ZERO);
         }
+        let t0 = Instant::now();
         let Some(renderer) = self.renderer.as_mut() else {
             bail!("a frame was asked for but no renderer is available");
         };
         let views: Vec<&[BoxInstance]> = self.scratch.iter().map(|b| &b[..]).collect();
         self.frames.resize(views.len() * self.frame_len, 0);
-        renderer.render_batch(&views, &mut self.frames)?;
+        match &views[..] {
+            // One frame: the renderer's one-frame target.
+            [one] => renderer.render_one(one, &mut self.frames)?,
+            _ => renderer.render_batch(&views, &mut self.frames)?,
+        }
+        let rendered = t0.elapsed();
         let nf = self.n_features;
         if nf == 0 {
-            return Ok(());
+            return Ok(rendered);
         }
         let Some((net, forwards)) = self.sfa.as_mut() else {
             bail!("slow features were asked for but no SFA model is loaded");
@@ -175,7 +183,7 @@ impl SharedObserver {
                 .zip(self.features.par_chunks_mut(per * d))
                 .for_each(|((fw, fr), out)| run(fw, fr, out));
         }
-        Ok(())
+        Ok(rendered)
     }
 
     /// Run i's frame of the last tick (empty when it asked for none).

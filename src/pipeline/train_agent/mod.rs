@@ -31,7 +31,7 @@ use rayon::prelude::*;
 use run::{Checked, Run, Sees};
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// Number of joint-angle action components.
 const ACTION_DIM: usize = 3;
@@ -197,6 +197,33 @@ pub struct Group<'a> {
     runs: Vec<Run<'a>>,
     observer: SharedObserver,
     needs: Vec<Option<Need>>,
+    costs: TickCosts,
+}
+
+/// Where a group's time went, summed over its ticks: the wall time of each phase of a tick,
+/// and within the runs' halves (which go in parallel) each part's time summed over the runs.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct TickCosts {
+    /// Ticks taken.
+    pub ticks: u64,
+    /// Environment steps taken.
+    pub steps: u64,
+    /// Wall time of the runs' first halves (act, physics), all runs together.
+    pub begin: Duration,
+    /// Wall time of the batched render.
+    pub render: Duration,
+    /// Wall time of the SFA network on the rendered frames.
+    pub features: Duration,
+    /// Wall time of the runs' second halves (learn, log), all runs together.
+    pub end: Duration,
+    /// Summed over runs: choosing actions (`act`).
+    pub act: Duration,
+    /// Summed over runs: the physics (`env.step`, episode resets).
+    pub physics: Duration,
+    /// Summed over runs: learning from the transition (`learn`).
+    pub learn: Duration,
+    /// Summed over runs: writing the log (step records, frames, episode records, checkpoints).
+    pub log: Duration,
 }
 
 impl<'a> Group<'a> {
@@ -232,6 +259,7 @@ impl<'a> Group<'a> {
             needs: vec![None; group.len()],
             runs: group,
             observer,
+            costs: TickCosts::default(),
         })
     }
 
@@ -242,19 +270,41 @@ impl<'a> Group<'a> {
         if self.runs.iter().all(Run::is_finished) {
             return Ok(false);
         }
+        let (steps, t0) = (self.steps(), Instant::now());
         // Every run starts an episode or acts and steps its arm ...
         each_run(&mut self.runs, &mut self.needs, |_, r, n| {
             *n = r.begin(interrupt)
         });
+        let t1 = Instant::now();
         // ... the group renders all the arms at once and computes their slow features ...
-        self.observer.serve(&self.needs)?;
+        let rendered = self.observer.serve(&self.needs)?;
+        let t2 = Instant::now();
         // ... and every run learns from its transition and logs it.
         let obs = &self.observer;
         each_run(&mut self.runs, &mut self.needs, |i, r, n| match n.take() {
             Some(_) => r.end(obs.features(i), obs.frame(i)),
             None => r.end(&[], &[]),
         });
+        let c = &mut self.costs;
+        c.ticks += 1;
+        c.begin += t1 - t0;
+        c.render += rendered;
+        c.features += (t2 - t1).saturating_sub(rendered);
+        c.end += t2.elapsed();
+        c.steps += self.runs.iter().map(|r| r.steps).sum::<u64>() - steps;
         Ok(true)
+    }
+
+    /// Where the time went so far ([`TickCosts`]).
+    pub fn costs(&self) -> TickCosts {
+        let mut c = self.costs;
+        for r in &self.runs {
+            c.act += r.costs.act;
+            c.physics += r.costs.physics;
+            c.learn += r.costs.learn;
+            c.log += r.costs.log;
+        }
+        c
     }
 
     /// Environment steps the runs took in this process.
@@ -321,13 +371,18 @@ fn shared_observer(runs: &[RunSpec], checked: &mut [Checked]) -> anyhow::Result<
     let model = features
         .first()
         .map(|&i| runs[i].opts.sfa_model.clone().expect("checked: a model"));
+    // An atlas of as many frames as the group renders at most in a tick (up to
+    // `render.batch`): a smaller target is cheaper to copy and read back. The frames are the
+    // same bytes whatever the atlas ([`Renderer::render_batch`]).
+    let mut render = first.cfg.render.clone();
+    render.batch = render.batch.min(rendering.len().max(1) as u32);
     let renderer = if features.is_empty() {
         // Only logged frames: the run goes on without them if no renderer starts.
         (!rendering.is_empty())
-            .then(|| Renderer::new(&first.cfg.render).ok())
+            .then(|| Renderer::new(&render).ok())
             .flatten()
     } else {
-        let r = Renderer::new(&first.cfg.render)?;
+        let r = Renderer::new(&render)?;
         eprintln!("{}", r.adapter_summary());
         Some(r)
     };

@@ -16,7 +16,9 @@ use super::resume::{
     checkpoint_path, complete_log, remove_leftovers, Checkpointer, Resume, Resumed,
 };
 use super::{create_log, mean_tail, History, TrainAgentOptions, TrainAgentSummary, ACTION_DIM};
-use crate::agent::{build_agent, Agent, AgentError, AgentKind, AnyAgent, Observation, Transition};
+use crate::agent::{
+    build_agent, Agent, AgentError, AgentKind, AnyAgent, Observation, StepInfo, Transition,
+};
 use crate::config::Config;
 use crate::env::{EnvStep, ReachEnv};
 use crate::log::{
@@ -27,6 +29,7 @@ use crate::provenance::{AgentRecord, Output};
 use anyhow::bail;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
 
 /// What a learner sees besides the goal.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -160,6 +163,8 @@ pub(super) struct Run<'a> {
     greedy_steps: Vec<f64>,
     greedy_reached: usize,
     outcome: Option<anyhow::Result<TrainAgentSummary>>,
+    /// Where this run's time went ([`super::TickCosts`]: act, physics, learn, log).
+    pub(super) costs: super::TickCosts,
 }
 
 impl<'a> Run<'a> {
@@ -280,6 +285,7 @@ impl<'a> Run<'a> {
             greedy_steps: Vec::new(),
             greedy_reached: 0,
             outcome: None,
+            costs: super::TickCosts::default(),
         }
     }
 
@@ -368,7 +374,9 @@ impl<'a> Run<'a> {
                         self.finish()?;
                         return Ok(None);
                     }
+                    let t0 = Instant::now();
                     self.goal = self.goal_input.apply(self.env.reset()?);
+                    self.costs.physics += t0.elapsed();
                     self.log_frames = self.episode % cfg.agent.log_frames_every as u64 == 0;
                     self.ep = Episode::default();
                     self.pending = Pending::Reset;
@@ -376,8 +384,12 @@ impl<'a> Run<'a> {
                     return Ok(features.then(|| Need::new(cfg, self.env.joints(), true)));
                 }
                 Phase::Train => {
+                    let t0 = Instant::now();
                     self.agent.act(&self.obs, &mut self.action);
+                    let t1 = Instant::now();
                     let s = self.env.step(&self.action)?;
+                    self.costs.act += t1 - t0;
+                    self.costs.physics += t1.elapsed();
                     self.pending = Pending::Step(s);
                     let frame = features || (self.log_frames && self.can_render);
                     return Ok(frame.then(|| Need::new(cfg, self.env.joints(), features)));
@@ -461,11 +473,30 @@ impl<'a> Run<'a> {
 
     /// Learns from the step just observed, logs it, and ends the episode when it is over.
     fn train_step(&mut self, s: EnvStep, features: &[f32], frame: &[u8]) -> anyhow::Result<()> {
-        let cfg = self.cfg;
-        let episode = self.episode;
         self.fill(true, features);
         let t = transition(&self.obs, &self.action, &s, &self.next_obs);
-        let info = match self.agent.learn(&t) {
+        let t0 = Instant::now();
+        let learned = self.agent.learn(&t);
+        let t1 = Instant::now();
+        self.costs.learn += t1 - t0;
+        // Logging: everything after the learning step (the step record, the frame, the
+        // episode record, a checkpoint).
+        let logged = self.log_step(s, learned, frame);
+        self.costs.log += t1.elapsed();
+        logged
+    }
+
+    /// Logs the step just learned from (`learned`: what `learn` returned) and ends the episode
+    /// when it is over.
+    fn log_step(
+        &mut self,
+        s: EnvStep,
+        learned: Result<StepInfo, AgentError>,
+        frame: &[u8],
+    ) -> anyhow::Result<()> {
+        let cfg = self.cfg;
+        let episode = self.episode;
+        let info = match learned {
             Ok(i) => i,
             Err(e @ AgentError::NonFinite { .. }) => {
                 self.stop = Some(Stop::Failed(format!(
