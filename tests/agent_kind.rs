@@ -119,3 +119,34 @@ fn any_agent_passes_every_call_to_its_learner() {
         assert_eq!(any.name(), kind.as_str());
     }
 }
+
+#[test]
+fn the_random_agent_acts_at_random_when_greedy_too_names_itself_and_needs_no_observation() {
+    use sfa_icac::agent::{Agent, RandomAgent, Transition};
+    let mut agent = RandomAgent::new(3, 9).unwrap();
+    assert_eq!(agent.name(), "random");
+    assert!(!agent.needs_observation());
+    // No greedy policy: act_greedy draws from the same uniform box, a new action each call.
+    let mut a = [7.0f32; 3];
+    let mut seen = Vec::new();
+    for _ in 0..50 {
+        agent.act_greedy(&[], &mut a);
+        assert!(a.iter().all(|v| (-1.0..=1.0).contains(v)), "{a:?}");
+        seen.push(a);
+    }
+    seen.dedup();
+    assert_eq!(seen.len(), 50, "greedy actions repeat");
+    // It learns nothing and says so.
+    let t = Transition {
+        obs: &[],
+        action: &a,
+        reward: 1.0,
+        next_obs: &[],
+        terminal: false,
+    };
+    let info = agent.learn(&t).unwrap();
+    assert_eq!(
+        (info.intrinsic, info.td_error, info.itm_nodes),
+        (0.0, 0.0, 0)
+    );
+}

@@ -9,24 +9,7 @@ use std::path::Path;
 use std::process::Command;
 
 mod common;
-use common::{bin, run_ok, smoke_path};
-
-/// Every message of a log as (topic, log time, data), with the wall times taken out.
-fn records(path: &Path) -> Vec<(String, u64, String)> {
-    let f = sfa_icac::log::LogFile::open(path).unwrap();
-    let mut out = Vec::new();
-    f.for_each_message(|topic, t, data| {
-        let mut v: serde_json::Value = serde_json::from_slice(data).unwrap();
-        if let Some(o) = v.as_object_mut() {
-            o.remove("wall_time");
-        }
-        out.push((topic.to_string(), t, v.to_string()));
-        Ok(())
-    })
-    .unwrap();
-    assert!(f.record().unwrap().complete, "{}", path.display());
-    out
-}
+use common::{bin, files, records, run_ok, smoke_path};
 
 fn train_agent(out: &Path) -> Command {
     let mut c = bin();
@@ -55,16 +38,6 @@ fn train_agent(out: &Path) -> Command {
 
 /// The tests here time their kills against a reference run: one at a time.
 static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-/// The files in `dir`, sorted.
-fn files(dir: &Path) -> Vec<String> {
-    let mut v: Vec<String> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    v.sort();
-    v
-}
 
 #[test]
 fn sigkill_then_resume_gives_the_uninterrupted_records() {

@@ -14,7 +14,7 @@ use std::sync::atomic::AtomicBool;
 use std::sync::OnceLock;
 
 mod common;
-use common::{bin, run_ok, smoke_path};
+use common::{bin, files, run_ok, smoke_path};
 
 /// Smoke frames and an SFA model, made once for the tests of this file.
 fn model() -> &'static Path {
@@ -45,24 +45,12 @@ fn model() -> &'static Path {
         .1
 }
 
-/// Every message of a log as (topic, log time, data) with the wall times taken out, and its
-/// run record less the command line.
+/// Every message of a complete log ([`common::records`]) and its run record less the command
+/// line.
 fn records(path: &Path) -> (Vec<(String, u64, String)>, String) {
-    let f = LogFile::open(path).unwrap();
-    let mut out = Vec::new();
-    f.for_each_message(|topic, t, data| {
-        let mut v: serde_json::Value = serde_json::from_slice(data).unwrap();
-        if let Some(o) = v.as_object_mut() {
-            o.remove("wall_time");
-        }
-        out.push((topic.to_string(), t, v.to_string()));
-        Ok(())
-    })
-    .unwrap();
-    let mut rec = f.record().unwrap();
-    assert!(rec.complete, "{}", path.display());
+    let mut rec = LogFile::open(path).unwrap().record().unwrap();
     rec.provenance.command.clear();
-    (out, serde_json::to_string(&rec).unwrap())
+    (common::records(path), serde_json::to_string(&rec).unwrap())
 }
 
 fn spec(
@@ -184,16 +172,6 @@ fn group_command(out_dir: &Path) -> std::process::Command {
         .arg("--out-dir")
         .arg(out_dir);
     c
-}
-
-/// The files in `dir`, sorted.
-fn files(dir: &Path) -> Vec<String> {
-    let mut v: Vec<String> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    v.sort();
-    v
 }
 
 #[test]

@@ -162,9 +162,9 @@ fn plan_lines_run_with_gnu_parallel_then_eval() {
             .arg(&out),
     );
     let lines: Vec<&str> = text.lines().collect();
-    // Two processes of three runs in lock-step (--runs-per-process 3), so that GNU parallel
-    // has two lines to run side by side.
-    let groups = 2;
+    // Processes of at most three runs in lock-step (--runs-per-process 3): each reward's
+    // learners, and the random runs, so that GNU parallel has lines to run side by side.
+    let groups = 3;
     assert_eq!(lines.len(), 3 + groups + 1, "{text}");
     assert!(lines[0].contains(" collect "), "{text}");
     assert!(lines[1].contains("frames_heldout.mcap"), "{text}");
@@ -176,13 +176,12 @@ fn plan_lines_run_with_gnu_parallel_then_eval() {
         .filter(|l| l.contains(" train-agent "))
         .collect();
     assert_eq!(agent_lines.len(), groups);
-    for (l, reward) in agent_lines.iter().zip(["dense", "sparse"]) {
-        assert!(
-            l.contains(&format!(
-                "--agent random,cacla,icac --reward {reward} --seeds 0 "
-            )) && l.ends_with(" --resume"),
-            "{l}"
-        );
+    for (l, runs) in agent_lines.iter().zip([
+        "--agent cacla,icac --reward dense --seeds 0 ",
+        "--agent cacla,icac --reward sparse --seeds 0 ",
+        "--agent random --reward dense,sparse --seeds 0 ",
+    ]) {
+        assert!(l.contains(runs) && l.ends_with(" --resume"), "{l}");
     }
 
     let sh = |line: &str| run_ok(Command::new("sh").arg("-c").arg(line));
@@ -243,9 +242,9 @@ fn plan_without_config_is_the_built_in_quick_experiment() {
     let lines: Vec<&str> = text.lines().collect();
     let agents =
         quick.reproduce.seeds * quick.reproduce.agents.len() * quick.reproduce.rewards.len();
-    // All of them in one process of the default size.
+    // The learners in one process of the default size, the random runs in another.
     assert!(agents <= sfa_icac::pipeline::reproduce::DEFAULT_RUNS_PER_PROCESS);
-    assert_eq!(lines.len(), 3 + 1 + 1, "{text}");
+    assert_eq!(lines.len(), 3 + 2 + 1, "{text}");
     assert!(
         lines[0].contains(&format!("--steps {}", quick.collect.steps)),
         "{text}"

@@ -73,10 +73,11 @@ pub struct ReproduceArgs {
 #[derive(Debug, clap::Args)]
 pub struct GroupingArgs {
     /// Agent runs per process, run in lock-step (they share each step's rendering and SFA
-    /// work; a run's log is the same however runs are grouped). 1: a process per run.
-    #[arg(long, default_value_t = crate::pipeline::reproduce::DEFAULT_RUNS_PER_PROCESS as u64,
-          value_parser = clap::value_parser!(u64).range(1..=4096))]
-    runs_per_process: u64,
+    /// work; a run's log is the same however runs are grouped). 1: a process per run. Default:
+    /// reproduce spreads the learning runs evenly over --jobs processes (at most 32 each);
+    /// plan puts up to 32 in a line.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=4096))]
+    runs_per_process: Option<u64>,
 }
 
 /// Arguments of `plan`.
@@ -107,7 +108,7 @@ pub fn run_reproduce(args: ReproduceArgs) -> anyhow::Result<ExitCode> {
     let opts = ReproduceOptions {
         out: args.out.clone(),
         jobs,
-        per_process: args.grouping.runs_per_process as usize,
+        per_process: args.grouping.runs_per_process.map(|k| k as usize),
         exe: exe()?,
         command: crate::provenance::command_line(),
     };
@@ -151,7 +152,11 @@ pub fn run_plan(args: PlanArgs) -> anyhow::Result<ExitCode> {
         &args.config.overrides,
         &args.out,
         &exe.display().to_string(),
-        args.grouping.runs_per_process as usize,
+        args.grouping
+            .runs_per_process
+            .map_or(crate::pipeline::reproduce::DEFAULT_RUNS_PER_PROCESS, |k| {
+                k as usize
+            }),
     ) {
         // Piped into `head` or `sed -n 1p`, the reader may close early: that is not an error.
         match writeln!(stdout, "{line}") {

@@ -28,3 +28,31 @@ pub fn run_ok(c: &mut Command) -> String {
     );
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
+
+/// Every message of a complete log as (topic, log time, data), the JSON with its wall time
+/// taken out: what must be identical between two ways of making the same run.
+pub fn records(path: &Path) -> Vec<(String, u64, String)> {
+    let f = sfa_icac::log::LogFile::open(path).unwrap();
+    let mut out = Vec::new();
+    f.for_each_message(|topic, t, data| {
+        let mut v: serde_json::Value = serde_json::from_slice(data).unwrap();
+        if let Some(o) = v.as_object_mut() {
+            o.remove("wall_time");
+        }
+        out.push((topic.to_string(), t, v.to_string()));
+        Ok(())
+    })
+    .unwrap();
+    assert!(f.record().unwrap().complete, "{}", path.display());
+    out
+}
+
+/// The names of the files in `dir`, sorted.
+pub fn files(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}

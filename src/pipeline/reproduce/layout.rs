@@ -155,10 +155,22 @@ impl RunGroup {
 
 /// Groups `runs` into processes of at most `per_process` runs (at least 1), each group every
 /// combination of its agents, rewards and seeds (what one `train-agent` command line says).
-/// Runs of the same seeds are grouped across agents and then rewards, and the seeds are split
-/// into as few groups as fit, of sizes that differ by at most one. Every run is in exactly
-/// one group.
+/// The random agent's runs go in groups of their own: they share no rendering or SFA work,
+/// and with ~200 steps an episode against the learners' ~30-50 they would keep a mixed group
+/// going long after its learners are done. Runs of the same seeds are grouped across agents
+/// and then rewards; a group too large is split by reward, then by agent, then into as few
+/// chunks of seeds as fit, of sizes that differ by at most one. Every run is in exactly one
+/// group.
 pub fn group_runs(runs: &[AgentRun], per_process: usize) -> Vec<RunGroup> {
+    let (random, learners): (Vec<AgentRun>, Vec<AgentRun>) =
+        runs.iter().partition(|r| r.agent == AgentKind::Random);
+    let mut groups = group_products(&learners, per_process);
+    groups.extend(group_products(&random, per_process));
+    groups
+}
+
+/// [`group_runs`] for runs of one kind.
+fn group_products(runs: &[AgentRun], per_process: usize) -> Vec<RunGroup> {
     let k = per_process.max(1);
     // Each (agent, reward) cell and its seeds, in the order of first appearance.
     let mut cells: Vec<((AgentKind, RewardKind), Vec<u64>)> = Vec::new();
@@ -194,10 +206,12 @@ pub fn group_runs(runs: &[AgentRun], per_process: usize) -> Vec<RunGroup> {
             }),
         }
     }
-    // Split each product to fit: rewards apart, then agents apart, then seeds in even chunks.
+    // Split each product that does not fit: rewards apart (each reward's runs whole, the most
+    // even split for the usual two), then agents apart, then seeds in even chunks.
     let mut groups = Vec::new();
     for g in products {
-        let rewards: Vec<Vec<RewardKind>> = if g.agents.len() * g.rewards.len() > k {
+        let rewards: Vec<Vec<RewardKind>> = if g.agents.len() * g.rewards.len() * g.seeds.len() > k
+        {
             g.rewards.iter().map(|&r| vec![r]).collect()
         } else {
             vec![g.rewards.clone()]
@@ -247,20 +261,21 @@ mod tests {
     fn runs_group_into_even_cross_products_of_at_most_k() {
         let paper = agent_runs(&Config::default());
         assert_eq!(paper.len(), 60);
+        // 40 learner runs in two groups of 20, one per reward; the 20 random runs in one.
         let g = check(&paper, 32);
-        assert_eq!(g.len(), 2, "{g:?}");
-        assert!(g
-            .iter()
-            .all(|g| g.runs().len() == 30 && g.agents.len() == 3));
-        assert_eq!(g[0].seeds, [0, 1, 2, 3, 4]);
-        assert_eq!(g[0].name(), "random+cacla+icac_dense+sparse_s0-4");
-        assert_eq!(check(&paper, 60).len(), 1);
-        assert_eq!(check(&paper, 1000).len(), 1);
-        // One run a process: the groups are the runs, in order.
+        assert_eq!(g.len(), 3, "{g:?}");
+        assert!(g[..2].iter().all(|g| g.runs().len() == 20));
+        assert_eq!(g[0].seeds, (0..10).collect::<Vec<u64>>());
+        assert_eq!(g[0].name(), "cacla+icac_dense_s0-9");
+        assert_eq!(g[1].name(), "cacla+icac_sparse_s0-9");
+        assert_eq!(g[2].name(), "random_dense+sparse_s0-9");
+        assert_eq!(check(&paper, 60).len(), 2);
+        assert_eq!(check(&paper, 1000).len(), 2);
+        // One run a process: the groups are the runs, learners first.
         let one = check(&paper, 1);
         assert_eq!(one.len(), 60);
-        assert_eq!(one[0].runs(), [paper[0]]);
-        assert_eq!(one[0].name(), paper[0].name());
+        assert_eq!(one[0].runs(), [paper[20]]);
+        assert_eq!(one[0].name(), paper[20].name());
         // Fewer than one seed's runs per process: rewards, then agents, apart.
         let g = check(&paper, 4);
         assert!(g
@@ -269,12 +284,20 @@ mod tests {
         let g = check(&paper, 2);
         assert!(g.iter().all(|g| g.runs().len() == 2), "{g:?}");
         assert_eq!(g.len(), 30);
-        // 11 seeds of 6 runs in processes of 32: 3 groups of 4, 4 and 3 seeds.
+        // 11 seeds in processes of 16: each reward's learners in 6 and 5 seeds, each reward's
+        // random runs whole.
         let mut cfg = Config::default();
         cfg.reproduce.seeds = 11;
-        let g = check(&agent_runs(&cfg), 32);
+        let g = check(&agent_runs(&cfg), 16);
         let sizes: Vec<usize> = g.iter().map(|g| g.seeds.len()).collect();
-        assert_eq!(sizes, [4, 4, 3]);
+        assert_eq!(sizes, [6, 5, 6, 5, 11, 11]);
+        // The random agent never shares a group with a learner.
+        for k in [1, 3, 7, 32, 1000] {
+            for g in check(&paper, k) {
+                let random = g.agents.contains(&AgentKind::Random);
+                assert!(!random || g.agents == [AgentKind::Random], "{g:?}");
+            }
+        }
     }
 
     #[test]

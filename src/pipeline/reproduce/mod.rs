@@ -45,17 +45,34 @@ pub struct ReproduceOptions {
     pub out: PathBuf,
     /// At most this many child processes at a time, each a lock-step group of runs.
     pub jobs: usize,
-    /// At most this many agent runs in one child process ([`group_runs`]).
-    pub per_process: usize,
+    /// At most this many agent runs in one child process ([`group_runs`]); `None`: the runs
+    /// spread over `jobs` processes ([`spread_over_jobs`]).
+    pub per_process: Option<usize>,
     /// The `sfa-icac` binary the agent runs are started with.
     pub exe: PathBuf,
     /// The command line, for the record.
     pub command: String,
 }
 
-/// Agent runs per child process by default ([`ReproduceOptions::per_process`]): measured
-/// (docs/PERFORMANCE.md) as what gives the most steps/s per core on the paper's config.
+/// The most agent runs in one child process by default ([`ReproduceOptions::per_process`],
+/// and `plan`'s default): more runs per batched render cost less per frame, up to the 64
+/// frames of one atlas (docs/PERFORMANCE.md).
 pub const DEFAULT_RUNS_PER_PROCESS: usize = 32;
+
+/// The default grouping of `runs` for `jobs` processes: the learning runs spread evenly over
+/// `jobs` groups, and the random agent's runs (~5x as many steps an episode, far cheaper
+/// steps) over `jobs` groups of their own, each at most [`DEFAULT_RUNS_PER_PROCESS`]. The
+/// learners' groups come first, so that every core has one group of each kind and they end
+/// together (docs/PERFORMANCE.md).
+pub fn spread_over_jobs(runs: &[AgentRun], jobs: usize) -> Vec<RunGroup> {
+    let (random, learners): (Vec<AgentRun>, Vec<AgentRun>) = runs
+        .iter()
+        .partition(|r| r.agent == crate::agent::AgentKind::Random);
+    let per = |n: usize| n.div_ceil(jobs.max(1)).clamp(1, DEFAULT_RUNS_PER_PROCESS);
+    let mut groups = group_runs(&learners, per(learners.len()));
+    groups.extend(group_runs(&random, per(random.len())));
+    groups
+}
 
 /// What one stage did.
 #[derive(Clone, Debug)]
@@ -305,10 +322,11 @@ pub fn reproduce(
             .with_context(|| format!("cannot create {}", layout.agents().display()))?;
     }
     let to_run = pending.len();
-    let groups: Vec<Job> = group_runs(&pending, opts.per_process)
-        .into_iter()
-        .map(|group| Job { group })
-        .collect();
+    let groups = match opts.per_process {
+        Some(k) => group_runs(&pending, k),
+        None => spread_over_jobs(&pending, opts.jobs),
+    };
+    let groups: Vec<Job> = groups.into_iter().map(|group| Job { group }).collect();
     let failed = jobs::run_jobs(groups, &layout, opts, interrupt, &pb, say)?.failed;
     pb.finish_with_message("done");
     if !failed.is_empty() {
@@ -389,4 +407,41 @@ pub fn reproduce(
     }
     summary.complete = true;
     Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::agent::AgentKind;
+
+    #[test]
+    fn the_default_grouping_gives_every_job_a_group_of_each_kind() {
+        let paper = agent_runs(&Config::default());
+        let g = spread_over_jobs(&paper, 2);
+        let names: Vec<String> = g.iter().map(RunGroup::name).collect();
+        assert_eq!(
+            names,
+            [
+                "cacla+icac_dense_s0-9",
+                "cacla+icac_sparse_s0-9",
+                "random_dense_s0-9",
+                "random_sparse_s0-9"
+            ]
+        );
+        // Every run once; learners first; at most 32 a process on one job.
+        let mut quick = Config::default();
+        quick.reproduce.seeds = 3;
+        let runs = agent_runs(&quick);
+        let g = spread_over_jobs(&runs, 2);
+        assert_eq!(g.len(), 4, "{g:?}");
+        assert!(g[..2].iter().all(|g| g.runs().len() == 6));
+        assert!(g[2..].iter().all(|g| g.agents == [AgentKind::Random]));
+        assert_eq!(g.iter().map(|g| g.runs().len()).sum::<usize>(), runs.len());
+        let one = spread_over_jobs(&paper, 1);
+        assert!(one
+            .iter()
+            .all(|g| g.runs().len() <= DEFAULT_RUNS_PER_PROCESS));
+        assert_eq!(one.iter().map(|g| g.runs().len()).sum::<usize>(), 60);
+        assert!(spread_over_jobs(&[], 2).is_empty());
+    }
 }

@@ -139,20 +139,22 @@ mod tests {
         let lines = plan(&cfg, None, &[], Path::new("runs x"), "sfa-icac", 1);
         assert_eq!(lines.len(), 3 + 60 + 1);
         assert!(lines[3].contains("'runs x/sfa.model'"), "{}", lines[3]);
+        assert!(lines[1].contains(&format!("--seed {}", heldout_seed(0))));
         assert!(
-            lines[3].contains("--agent random --reward dense --seeds 0 ")
+            lines[3].contains("--agent cacla --reward dense --seeds 0 ")
                 && lines[3].ends_with("--out-dir 'runs x/agents' --resume"),
             "{}",
             lines[3]
         );
         let lines = plan(&cfg, None, &[], Path::new("runs"), "sfa-icac", 32);
-        assert_eq!(lines.len(), 3 + 2 + 1);
-        assert!(
-            lines[4].contains("--agent random,cacla,icac --reward dense,sparse --seeds 5-9 "),
-            "{}",
-            lines[4]
-        );
-        assert!(lines[1].contains(&format!("--seed {}", heldout_seed(0))));
+        assert_eq!(lines.len(), 3 + 3 + 1);
+        for (l, runs) in lines[3..6].iter().zip([
+            "--agent cacla,icac --reward dense --seeds 0-9 ",
+            "--agent cacla,icac --reward sparse --seeds 0-9 ",
+            "--agent random --reward dense,sparse --seeds 0-9 ",
+        ]) {
+            assert!(l.contains(runs), "{l}");
+        }
         // --set overrides travel with every line that reads the config (all but eval)
         let sets = ["agent.cacla.sigma=0.5".to_string()];
         let lines = plan(&cfg, None, &sets, Path::new("runs"), "sfa-icac", 32);
