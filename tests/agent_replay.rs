@@ -125,3 +125,16 @@ fn sampling_draws_its_indices_from_the_callers_generator() {
     };
     assert_ne!(draw(3, &mut mb, &mut buf), draw(4, &mut mb, &mut buf));
 }
+
+#[test]
+fn a_buffer_is_empty_until_a_push_and_takes_intrinsic_rewards_only_while_empty() {
+    let mut buf = ReplayBuffer::new(2, 1, 4).unwrap();
+    assert!(buf.is_empty());
+    buf.enable_intrinsic().unwrap();
+    assert!(buf.stores_intrinsic());
+    let mut late = ReplayBuffer::new(2, 1, 4).unwrap();
+    push(&mut late, 1);
+    assert!(!late.is_empty());
+    let e = late.enable_intrinsic().unwrap_err().to_string();
+    assert!(e.contains("1 transitions already stored"), "{e}");
+}
