@@ -56,7 +56,7 @@ pub fn parse_seed_list(text: &str, max: u64) -> Result<Vec<u64>, String> {
                 "{part:?} in the seed list {text:?} is an empty range (write low-high)"
             ));
         }
-        if b - a >= 1_000_000 || seeds.len() as u64 + (b - a) >= 1_000_000 {
+        if seeds.len() as u64 + (b - a) >= 1_000_000 {
             return Err(format!(
                 "the seed list {text:?} holds more than 1,000,000 seeds"
             ));

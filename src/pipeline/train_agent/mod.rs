@@ -206,7 +206,8 @@ pub struct Group<'a> {
 pub struct TickCosts {
     /// Ticks taken.
     pub ticks: u64,
-    /// Environment steps taken.
+    /// Training steps taken (the per-step figures divide by it; a test episode's steps are in
+    /// the wall times but not counted, so measure on training ticks).
     pub steps: u64,
     /// Wall time of the runs' first halves (act, physics), all runs together.
     pub begin: Duration,
@@ -307,7 +308,7 @@ impl<'a> Group<'a> {
         c
     }
 
-    /// Environment steps the runs took in this process.
+    /// Training steps the runs took in this process.
     pub fn steps(&self) -> u64 {
         self.runs.iter().map(|r| r.steps).sum()
     }

@@ -71,18 +71,13 @@ impl Checked {
             }
         }
         let sfa_hash = match sees {
-            Sees::Features => {
-                let Some(model) = &opts.sfa_model else {
-                    bail!(
-                        "--agent {} needs slow features: pass --sfa runs/sfa.model (made by train-sfa)",
-                        opts.agent
-                    );
-                };
-                // Hashed once the group has loaded the model (super::shared_observer), so
-                // that a bad model is reported by the loader.
-                let _ = model;
-                String::new()
-            }
+            Sees::Features if opts.sfa_model.is_none() => bail!(
+                "--agent {} needs slow features: pass --sfa runs/sfa.model (made by train-sfa)",
+                opts.agent
+            ),
+            // Hashed once the group has loaded the model (super::shared_observer), so that a
+            // bad model is reported by the loader.
+            Sees::Features => String::new(),
             Sees::Joints => "joints".to_string(),
             Sees::Nothing => "none".to_string(),
         };
@@ -153,7 +148,7 @@ pub(super) struct Run<'a> {
     ep: Episode,
     log_frames: bool,
     history: History,
-    /// Environment steps taken in this process (training).
+    /// Training steps taken in this process (test episodes' steps not counted).
     pub(super) steps: u64,
     /// Wall time of the run before this process (a resumed run), and this process's start.
     wall_offset: f64,
