@@ -48,7 +48,7 @@ run_one() { # sigma seed learner
   "$B" train-agent --agent "$agent" --reward sparse --observation joints \
     --episodes "$EPISODES" --set agent.itm.e_max=0.5 --set "agent.cacla.sigma=$sigma" \
     "${extra[@]}" --seed "$seed" --out "$log.mcap" >"$log.log" 2>&1
-  echo "  sigma $sigma $name seed $seed: $(tail -n 1 "$log.log" | sed 's/.*last 200 episodes: //; s/ -> .*//')"
+  echo "  sigma $sigma $name seed $seed: $(tail -n 1 "$log.log" | sed 's/.*last [0-9]* episodes: //; s/ -> .*//')"
 }
 export -f run_one
 export OUT EPISODES B SETS

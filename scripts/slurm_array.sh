@@ -1,35 +1,39 @@
 #!/usr/bin/env bash
-# Slurm array job: task i runs line i of the train-agent lines of `sfa-icac plan`. With
-# `plan --runs-per-process 1` (below) each (agent, reward, seed) run of [reproduce] is one array
-# task; with the default each line is a lock-step group of up to 32 runs (give such a task more
-# memory, ~1 GB per 32 paper-size runs, and the cores: it uses them all). Needs a filesystem that the login
-# node and the compute nodes share (the binary, the config, OUT/sfa.model and OUT/agents/).
+# Slurm array job: task i runs line i of the train-agent lines of `sfa-icac plan` (the file
+# $PLAN). scripts/slurm_submit.sh submits it, chained between the frames-and-SFA job and eval:
 #
-# How to submit, from the repository root on the login node:
+#   scripts/slurm_submit.sh configs/paper.toml runs/paper      # 60 tasks, a run each
 #
-#   cargo build --release
+# By hand (the same thing, one step at a time):
+#
 #   B=$PWD/target/release/sfa-icac
-#   $B plan --config configs/paper.toml --out runs --runs-per-process 1 > plan.txt
-#   # collect, held-out collect and train-sfa first (lines 1-3; minutes, one node):
-#   sed -n 1,3p plan.txt | bash
+#   $B plan --config configs/paper.toml --out $PWD/runs --runs-per-process 1 > plan.txt
+#   $B reproduce --config configs/paper.toml --out $PWD/runs --until sfa   # frames and SFA
 #   grep ' train-agent ' plan.txt > agents.txt
-#   sbatch --array=1-$(wc -l < agents.txt) scripts/slurm_array.sh       # 60 tasks for the paper
-#   # when all tasks are done, the last line of the plan makes the report:
-#   tail -n 1 plan.txt | bash
+#   sbatch --array=1-$(wc -l < agents.txt)%16 scripts/slurm_array.sh       # %16: 16 at once
+#   tail -n 1 plan.txt | bash                                             # eval, when all are done
 #
-# PLAN selects another list of lines (default agents.txt in the submit directory), e.g.
-#   sbatch --array=1-18%8 --export=ALL,PLAN=quick_agents.txt scripts/slurm_array.sh
-# (%8: at most 8 tasks at once). A task that was cut off (time limit, preemption) leaves a
-# checkpoint, and every plan line passes --resume: the same task run again (a requeue, or
-# `sbatch --array=I` for the task that stopped) continues its runs from their checkpoints and
-# leaves finished ones; so does `sfa-icac reproduce` with the same config and --out.
+# Resubmitting is safe: every plan line passes --resume, so a task run again continues its runs
+# from their checkpoints, leaves finished ones ("already complete") and starts the others.
 #
-# One run is one core: a paper-size icac or cacla run (1000 episodes, ~200K-1M steps at ~1,000
-# steps/s, release build) takes minutes to a quarter of an hour; random runs far less.
+# Time limits: --signal=B:TERM@120 below asks Slurm for SIGTERM to this script 120 s before the
+# limit (Slurm may send it up to 60 s earlier still). The script execs the run line, so the
+# signal reaches sfa-icac, which ends each run's current episode, writes a checkpoint and
+# closes its log: nothing is lost. 120 s covers that with room (a paper-size episode is under a
+# second) and is longer than one checkpoint interval (agent.checkpoint_every = 100 episodes, a
+# tenth of a run: under 90 s), so even a task killed without the warning loses less than one
+# interval.
+#
+# Resources: a run is one core; a paper-size icac or cacla run (1000 episodes) takes minutes
+# to a quarter of an hour, random runs far less. With `plan --runs-per-process K` a task is a
+# lock-step group of K runs: give it the cores (it uses them all) and ~1 GB per 32 runs.
+# Needs a filesystem that the login node and the compute nodes share (the binary, the config,
+# OUT). Each task's console (progress, one summary line per run) is its --output file.
 #SBATCH --job-name=sfa-icac
 #SBATCH --cpus-per-task=1
 #SBATCH --mem=2G
 #SBATCH --time=02:00:00
+#SBATCH --signal=B:TERM@120
 #SBATCH --output=slurm-%A_%a.out
 set -euo pipefail
 

@@ -209,11 +209,155 @@ fn plan_lines_run_with_gnu_parallel_then_eval() {
     assert!(eval.contains(&format!("{RUNS} runs used")), "{eval}");
     assert!(out.join("report/table1.md").exists());
 
-    // What plan made is what reproduce would have made: nothing left to do but eval's stamp.
+    // What plan made is what reproduce makes: nothing is left to do, not even eval (the
+    // report's inputs.txt, written by `eval`, says what it was made from).
     let again = reproduce(&smoke_path(), &out);
-    for stage in ["collect", "collect-heldout", "train-sfa", "train-agent"] {
+    for stage in STAGES {
         assert!(line_of(&again, stage).contains("skipped"), "{again}");
     }
+    assert!(again.contains("every stage was skipped"), "{again}");
+}
+
+/// Waits until `dir` holds a checkpoint written after `since`, or `child` ends.
+fn wait_for_checkpoint(dir: &Path, since: SystemTime, child: &mut std::process::Child) {
+    let fresh = || {
+        std::fs::read_dir(dir).is_ok_and(|d| {
+            d.flatten().any(|e| {
+                e.file_name().to_string_lossy().ends_with(".ckpt")
+                    && e.metadata()
+                        .and_then(|m| m.modified())
+                        .is_ok_and(|t| t > since)
+            })
+        })
+    };
+    while !fresh() && child.try_wait().unwrap().is_none() {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+}
+
+/// A plan's train-agent line is safe to run any number of times (what a resubmitted cluster
+/// task does): started fresh, stopped by SIGTERM (a time limit's warning), run again, killed
+/// with SIGKILL, run again, and run once more on the finished logs, it ends with the records
+/// of an uninterrupted run, says each time what it did, and leaves no stray file.
+#[test]
+fn a_plan_line_resumes_starts_or_leaves_complete_runs_however_often_it_is_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("runs");
+    let text = run_ok(
+        bin()
+            .args(["plan", "--runs-per-process", "2", "--config"])
+            .arg(smoke_path())
+            .args([
+                "--set",
+                "agent.episodes=40",
+                "--set",
+                "agent.checkpoint_every=2",
+            ])
+            .arg("--out")
+            .arg(&out),
+    );
+    let lines: Vec<&str> = text.lines().collect();
+    let sh = |line: &str| Command::new("sh").arg("-c").arg(line).output().unwrap();
+    let ok = |o: std::process::Output| {
+        let (so, se) = (
+            String::from_utf8_lossy(&o.stdout).into_owned(),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        );
+        assert!(o.status.success(), "stdout:\n{so}\nstderr:\n{se}");
+        (so, se)
+    };
+    for l in &lines[..3] {
+        ok(sh(l));
+    }
+    let line = lines
+        .iter()
+        .find(|l| l.contains("--agent cacla,icac --reward sparse "))
+        .unwrap_or_else(|| panic!("{text}"));
+    let agents = out.join("agents");
+    let logs = ["cacla_sparse_s0.mcap", "icac_sparse_s0.mcap"];
+
+    // The reference: the line run once, uninterrupted.
+    let (_, err) = ok(sh(line));
+    assert_eq!(err.matches("from the beginning").count(), 2, "{err}");
+    let want: Vec<_> = logs
+        .iter()
+        .map(|l| common::records(&agents.join(l)))
+        .collect();
+    let names = common::files(&agents);
+    for l in logs {
+        std::fs::remove_file(agents.join(l)).unwrap();
+    }
+
+    let spawn = || {
+        Command::new("sh")
+            .arg("-c")
+            .arg(format!("exec {line}"))
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    // Fresh, then SIGTERM after a checkpoint: each run ends its episode and checkpoints.
+    let mut child = spawn();
+    wait_for_checkpoint(&agents, SystemTime::UNIX_EPOCH, &mut child);
+    // SAFETY: a signal to our own child process.
+    unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(130), "{o:?}");
+    // Again: it resumes; SIGKILL after its next checkpoint.
+    let t = SystemTime::now();
+    let mut child = spawn();
+    wait_for_checkpoint(&agents, t, &mut child);
+    let _ = child.kill();
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.matches(" at episode ").count() >= 1, "{err}");
+    // Again: it resumes and finishes.
+    let (_, err) = ok(sh(line));
+    let resumed: Vec<u64> = err
+        .lines()
+        .filter(|l| l.starts_with("resuming "))
+        .map(|l| {
+            l.split(" at episode ")
+                .nth(1)
+                .unwrap()
+                .split(' ')
+                .next()
+                .unwrap()
+                .parse()
+                .unwrap()
+        })
+        .collect();
+    assert!(
+        !resumed.is_empty() && resumed.iter().all(|&e| e > 0),
+        "resumed at {resumed:?}, not at the checkpoints:\n{err}"
+    );
+    for (l, w) in logs.iter().zip(&want) {
+        assert_eq!(&common::records(&agents.join(l)), w, "{l} differs");
+    }
+    assert_eq!(common::files(&agents), names, "stray or missing files");
+    // Once more: both are complete, left as they were, and it exits 0 at once.
+    let before: Vec<_> = logs
+        .iter()
+        .map(|l| {
+            std::fs::metadata(agents.join(l))
+                .unwrap()
+                .modified()
+                .unwrap()
+        })
+        .collect();
+    let (so, _) = ok(sh(line));
+    assert_eq!(so.matches("already complete").count(), 2, "{so}");
+    for (l, t) in logs.iter().zip(before) {
+        assert_eq!(
+            std::fs::metadata(agents.join(l))
+                .unwrap()
+                .modified()
+                .unwrap(),
+            t
+        );
+    }
+    assert_eq!(common::files(&agents), names, "stray or missing files");
 }
 
 #[test]

@@ -3,7 +3,7 @@
 
 use super::{interrupted, ConfigArgs};
 use crate::config::Config;
-use crate::pipeline::reproduce::{plan, reproduce, ReproduceOptions};
+use crate::pipeline::reproduce::{plan, reproduce, ReproduceOptions, Until};
 use anyhow::Context;
 use std::io::Write;
 use std::path::PathBuf;
@@ -67,6 +67,29 @@ pub struct ReproduceArgs {
     jobs: Option<usize>,
     #[command(flatten)]
     grouping: GroupingArgs,
+    /// The last stage to run: `sfa` (frames and the SFA model: the first job of a cluster
+    /// submission, scripts/slurm_submit.sh), `agents` (and the agent runs) or `report` (all).
+    /// Stages already up to date are skipped as always.
+    #[arg(long, value_enum, default_value_t = UntilArg::Report)]
+    until: UntilArg,
+}
+
+/// `--until` of `reproduce`.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum UntilArg {
+    Sfa,
+    Agents,
+    Report,
+}
+
+impl From<UntilArg> for Until {
+    fn from(u: UntilArg) -> Self {
+        match u {
+            UntilArg::Sfa => Until::Sfa,
+            UntilArg::Agents => Until::Agents,
+            UntilArg::Report => Until::Report,
+        }
+    }
 }
 
 /// How agent runs are grouped into processes (reproduce and plan).
@@ -111,6 +134,7 @@ pub fn run_reproduce(args: ReproduceArgs) -> anyhow::Result<ExitCode> {
         per_process: args.grouping.runs_per_process.map(|k| k as usize),
         exe: exe()?,
         command: crate::provenance::command_line(),
+        until: args.until.into(),
     };
     let multi = indicatif::MultiProgress::new();
     let mut say = |line: &str| multi.suspend(|| println!("{line}"));
@@ -127,6 +151,14 @@ pub fn run_reproduce(args: ReproduceArgs) -> anyhow::Result<ExitCode> {
     }
     if s.all_skipped() {
         println!("reproduce: every stage was skipped (all outputs up to date)");
+    }
+    if opts.until != Until::Report {
+        let last = s.stages.last().map_or("nothing", |st| st.stage);
+        println!(
+            "reproduce: stopped after {last} (--until); the same command without --until goes on -> {}",
+            args.out.display()
+        );
+        return Ok(ExitCode::SUCCESS);
     }
     println!(
         "reproduce: report {}",

@@ -158,16 +158,26 @@ fn summary_line(r: &RunSpec, s: &TrainAgentSummary) -> String {
             super::human_bytes(s.bytes)
         );
     }
+    // A resumed run says where it continued and what this process added, so that its step
+    // count and time are not read as the whole run's.
+    let this_process = match s.resumed_at {
+        Some(e) => format!(
+            "resumed at episode {e}: {} episodes and {} steps in this process",
+            s.episodes as u64 - e.min(s.episodes as u64),
+            s.steps
+        ),
+        None => format!("{} steps", s.steps),
+    };
     format!(
-        "train-agent: {} {} seed {}: {} episodes, {} steps in {:.1} s ({:.0} steps/s{}); last 200 episodes: mean return {:.2}, mean steps {:.1}{} -> {} ({}){}",
+        "train-agent: {} {} seed {}: {} episodes ({this_process}, {:.1} s, {:.0} steps/s{}); last {} episodes: mean return {:.2}, mean steps {:.1}{} -> {} ({}){}",
         r.opts.agent,
         r.opts.reward,
         r.cfg.seed,
         s.episodes,
-        s.steps,
         s.seconds,
         s.steps as f64 / s.seconds.max(1e-9),
         if s.skipped_observation { ", no rendering" } else { "" },
+        s.final_window,
         s.final_mean_return,
         s.final_mean_steps,
         if s.greedy_episodes > 0 {

@@ -188,6 +188,31 @@ fn write_output(
     Ok(())
 }
 
+/// The file in the report folder that says what the report was made from
+/// ([`inputs_stamp`]); written last, so a report with it is complete.
+pub const INPUTS_FILE: &str = "inputs.txt";
+
+/// What a report of `runs_dir` with `opts` is made from: the crate version, the options, and
+/// every log that [`run_eval`] reads (name, size, modification time). A report whose
+/// [`INPUTS_FILE`] holds exactly this is up to date, whoever made it (`eval` or `reproduce`).
+pub fn inputs_stamp(runs_dir: &Path, opts: &EvalOptions) -> Result<String, EvalError> {
+    let mut s = format!("sfa-icac {}\n{opts:?}\n", crate::provenance::CRATE_VERSION);
+    for path in load::find_logs(runs_dir)? {
+        let m = std::fs::metadata(&path).map_err(|source| EvalError::ReadDir {
+            path: path.clone(),
+            source,
+        })?;
+        let mtime = m
+            .modified()
+            .ok()
+            .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+            .map_or(0, |d| d.as_nanos());
+        let name = path.strip_prefix(runs_dir).unwrap_or(&path);
+        s.push_str(&format!("{} {} {mtime}\n", name.display(), m.len()));
+    }
+    Ok(s)
+}
+
 /// Reads every `*.mcap` under `runs_dir` (recursively, hidden files skipped; agent, reward and
 /// seed from each file's metadata), and writes into `out_dir`: `table1.md`, `table1.csv`,
 /// `table1.json`, the figures [`FIGURES`] as `.svg` and `.png`, and `index.html`.
@@ -205,6 +230,12 @@ pub fn run_eval(
             opts.confidence
         )));
     }
+    // What this report is made from, taken before reading: a log that changes while it is read
+    // makes the stamp stale. The old stamp goes first, so a report cut off halfway is not
+    // taken for the finished one of these inputs.
+    let stamp = inputs_stamp(runs_dir, opts)?;
+    let stamp_path = out_dir.join(INPUTS_FILE);
+    let _ = std::fs::remove_file(&stamp_path);
     let loaded = load::load_runs(runs_dir)?;
     if loaded.runs.is_empty() {
         return Err(EvalError::NoRuns {
@@ -418,6 +449,8 @@ pub fn run_eval(
         &notes,
     );
     write_output(out_dir, "index.html", page.as_bytes(), &mut files)?;
+    // Last: the report is complete.
+    write_output(out_dir, INPUTS_FILE, stamp.as_bytes(), &mut files)?;
 
     Ok(EvalSummary {
         files,

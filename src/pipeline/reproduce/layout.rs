@@ -69,10 +69,6 @@ impl Layout {
     pub fn report(&self) -> PathBuf {
         self.out.join("report")
     }
-    /// What the report was made from (so that an unchanged report is not remade).
-    pub fn report_stamp(&self) -> PathBuf {
-        self.report().join("reproduce_inputs.txt")
-    }
 }
 
 /// One learning run of the experiment.

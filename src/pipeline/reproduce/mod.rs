@@ -52,6 +52,20 @@ pub struct ReproduceOptions {
     pub exe: PathBuf,
     /// The command line, for the record.
     pub command: String,
+    /// The last stage to run (a cluster's first job stops after the SFA model).
+    pub until: Until,
+}
+
+/// The last stage `reproduce` runs ([`ReproduceOptions::until`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Until {
+    /// The frames and the SFA model (what every agent run needs first).
+    Sfa,
+    /// The agent runs too, without the report.
+    Agents,
+    /// Everything, the report included.
+    #[default]
+    Report,
 }
 
 /// The most agent runs in one child process by default ([`ReproduceOptions::per_process`],
@@ -112,26 +126,6 @@ fn write_if_changed(path: &Path, text: &str) -> anyhow::Result<()> {
     }
     crate::store::write(path, text.as_bytes())
         .with_context(|| format!("cannot write {}", path.display()))
-}
-
-/// What the report is made from: every agent log's name, size and modification time.
-fn report_inputs(layout: &Layout, runs: &[AgentRun]) -> String {
-    let mut s = format!("sfa-icac {}\n", crate::provenance::CRATE_VERSION);
-    for r in runs {
-        let p = layout.agent_log(r);
-        let (len, mtime) = std::fs::metadata(&p)
-            .map(|m| {
-                let t = m
-                    .modified()
-                    .ok()
-                    .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
-                    .map_or(0, |d| d.as_nanos());
-                (m.len(), t)
-            })
-            .unwrap_or((0, 0));
-        s.push_str(&format!("{} {len} {mtime}\n", p.display()));
-    }
-    s
 }
 
 fn stage_bar(multi: &indicatif::MultiProgress, len: u64, what: &str) -> indicatif::ProgressBar {
@@ -292,6 +286,10 @@ pub fn reproduce(
     if interrupt.load(Ordering::SeqCst) {
         return Ok(summary);
     }
+    if opts.until == Until::Sfa {
+        summary.complete = true;
+        return Ok(summary);
+    }
 
     // 4. Agent runs, as child processes.
     let runs = agent_runs(cfg);
@@ -357,11 +355,19 @@ pub fn reproduce(
         },
     );
 
+    if opts.until == Until::Agents {
+        summary.complete = true;
+        return Ok(summary);
+    }
+
     // 5. Eval.
     let pb = stage_bar(multi, 1, "eval");
-    let inputs = report_inputs(&layout, &runs);
+    // Up to date when the report says it was made from exactly these logs and options, by
+    // `eval` (a plan's last line) or by an earlier reproduce.
+    let eval_opts = crate::eval::EvalOptions::default();
+    let inputs = crate::eval::inputs_stamp(&layout.agents(), &eval_opts)?;
     let table = layout.report().join("table1.md");
-    let stamp_ok = std::fs::read_to_string(layout.report_stamp())
+    let stamp_ok = std::fs::read_to_string(layout.report().join(crate::eval::INPUTS_FILE))
         .ok()
         .as_deref()
         == Some(inputs.as_str());
@@ -376,13 +382,8 @@ pub fn reproduce(
             format!("skipped (up to date: {})", layout.report().display()),
         );
     } else {
-        let s = crate::eval::run_eval(
-            &layout.agents(),
-            &layout.report(),
-            &crate::eval::EvalOptions::default(),
-        )
-        .with_context(|| format!("eval of {}", layout.agents().display()))?;
-        write_if_changed(&layout.report_stamp(), &inputs)?;
+        let s = crate::eval::run_eval(&layout.agents(), &layout.report(), &eval_opts)
+            .with_context(|| format!("eval of {}", layout.agents().display()))?;
         pb.set_position(1);
         pb.finish_with_message("done");
         let used: usize = s.runs_used.values().map(Vec::len).sum();

@@ -60,13 +60,17 @@ pub struct TrainAgentOptions {
 pub struct TrainAgentSummary {
     /// Episodes in the log.
     pub episodes: usize,
-    /// Environment steps taken in this process.
+    /// Environment steps taken in this process (a resumed run: since it resumed).
     pub steps: u64,
     /// Wall seconds of this process.
     pub seconds: f64,
-    /// Mean extrinsic return over the last (up to) 200 episodes.
+    /// The episode a resumed run continued from; `None` when it started in this process.
+    pub resumed_at: Option<u64>,
+    /// Episodes in the means below: the last [`FINAL_WINDOW`], or every episode of a shorter run.
+    pub final_window: usize,
+    /// Mean extrinsic return over the last `final_window` episodes.
     pub final_mean_return: f64,
-    /// Mean steps over the last (up to) 200 episodes.
+    /// Mean steps over the last `final_window` episodes.
     pub final_mean_steps: f64,
     /// Whether all episodes were done.
     pub complete: bool,
@@ -84,6 +88,10 @@ pub struct TrainAgentSummary {
     /// `episodes`, `complete` and `bytes` are then 0).
     pub already_complete: bool,
 }
+
+/// Episodes at the end of a run that the summary line averages over: eval's final-performance
+/// window ([`crate::eval::EvalOptions::final_window`], the paper's 200).
+pub const FINAL_WINDOW: usize = 200;
 
 /// The returns and steps of the training episodes so far (for the progress line and the summary).
 #[derive(Default)]

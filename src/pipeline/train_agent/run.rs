@@ -15,7 +15,9 @@ use super::episode::{log_time, Episode};
 use super::resume::{
     checkpoint_path, complete_log, remove_leftovers, Checkpointer, Resume, Resumed,
 };
-use super::{create_log, mean_tail, History, TrainAgentOptions, TrainAgentSummary, ACTION_DIM};
+use super::{
+    create_log, mean_tail, History, TrainAgentOptions, TrainAgentSummary, ACTION_DIM, FINAL_WINDOW,
+};
 use crate::agent::{
     build_agent, Agent, AgentError, AgentKind, AnyAgent, Observation, StepInfo, Transition,
 };
@@ -152,6 +154,8 @@ pub(super) struct Run<'a> {
     pub(super) steps: u64,
     /// Wall time of the run before this process (a resumed run), and this process's start.
     wall_offset: f64,
+    /// The episode a resumed run continued from (`None`: it started in this process).
+    resumed_at: Option<u64>,
     t0: std::time::Instant,
     stale_temp: Option<PathBuf>,
     stop: Option<Stop>,
@@ -214,6 +218,7 @@ impl<'a> Run<'a> {
         remove_leftovers(&opts.out, resume.as_ref());
         let mut writer = create_log(cfg, opts)?;
         let mut history = History::default();
+        let resumed = resume.is_some();
         let (episode, wall_offset, stale_temp) = match resume {
             Some(r) => {
                 let Resumed {
@@ -233,6 +238,7 @@ impl<'a> Run<'a> {
         run.episode = episode;
         run.history = history;
         run.wall_offset = wall_offset;
+        run.resumed_at = resumed.then_some(episode);
         run.stale_temp = stale_temp;
         Ok(run)
     }
@@ -274,6 +280,7 @@ impl<'a> Run<'a> {
             history: History::default(),
             steps: 0,
             wall_offset: 0.0,
+            resumed_at: None,
             t0: std::time::Instant::now(),
             stale_temp: None,
             stop: None,
@@ -615,8 +622,10 @@ impl<'a> Run<'a> {
             episodes: self.episode as usize,
             steps: self.steps,
             seconds: self.t0.elapsed().as_secs_f64(),
-            final_mean_return: mean_tail(&self.history.returns, 200),
-            final_mean_steps: mean_tail(&self.history.steps, 200),
+            final_window: self.history.returns.len().min(FINAL_WINDOW),
+            final_mean_return: mean_tail(&self.history.returns, FINAL_WINDOW),
+            final_mean_steps: mean_tail(&self.history.steps, FINAL_WINDOW),
+            resumed_at: self.resumed_at,
             complete,
             bytes,
             skipped_observation: self.checked.sees != Sees::Features,
