@@ -242,6 +242,11 @@ fn resume_starts_a_run_without_a_checkpoint_and_leaves_a_complete_one() {
     let stdout = run_ok(&mut cmd("0-1"));
     assert!(stdout.contains("seed 0: already complete"), "{stdout}");
     assert!(stdout.contains("seed 1: 6 episodes"), "{stdout}");
+    // A run shorter than the final window averages over what it has, and says so.
+    assert!(
+        stdout.contains("; last 6 episodes: mean return"),
+        "{stdout}"
+    );
     assert_eq!(records(&dir.path().join("cacla_sparse_s0.mcap")), first);
     // A complete log of another config is not "complete" for this one: it is made again.
     let o = cmd("0")

@@ -312,8 +312,13 @@ fn a_plan_line_resumes_starts_or_leaves_complete_runs_however_often_it_is_run() 
     let o = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.matches(" at episode ").count() >= 1, "{err}");
-    // Again: it resumes and finishes.
-    let (_, err) = ok(sh(line));
+    // Again: it resumes and finishes; the summary says where each run continued.
+    let (so, err) = ok(sh(line));
+    assert_eq!(
+        so.matches("episodes (resumed at episode ").count(),
+        2,
+        "{so}"
+    );
     let resumed: Vec<u64> = err
         .lines()
         .filter(|l| l.starts_with("resuming "))
