@@ -6,7 +6,7 @@
 //!   the pose was, `1 / sqrt(1 + earlier visits of its cell)`, over the first 50,000 steps and
 //!   the rest (ICAC only; 0 for CACLA).
 //!
-//! Used by README "When the intrinsic reward helps: exploration noise".
+//! Used by docs/EXPERIMENTS.md "When the intrinsic reward helps: exploration noise".
 //!
 //!     cargo run --release --example exploration -- runs/icac_sparse_s0.mcap ...
 use sfa_icac::eval::stats::pearson;

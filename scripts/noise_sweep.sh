@@ -3,7 +3,7 @@
 # (`--observation joints`: no rendering, no SFA, ~4,000 steps/s): CACLA against ICAC with the
 # paper's two intrinsic terms (our default weights) and ICAC with the perception error
 # (novelty) alone, at several exploration noises sigma. It asks where ICAC's intrinsic reward
-# helps CACLA explore when the state is perfect (README "When the intrinsic reward helps").
+# helps CACLA explore when the state is perfect (docs/EXPERIMENTS.md "When the intrinsic reward helps").
 #
 #   bash scripts/noise_sweep.sh [OUT]          # default OUT = runs/noise_sweep
 #   SEEDS=6 SIGMAS="0.3 0.5 1.0 1.7189" EPISODES=1000 JOBS=2 bash scripts/noise_sweep.sh

@@ -1,17 +1,22 @@
 #!/usr/bin/env bash
-# The main job of the README: set-up, release build, then collect -> train-sfa -> train-agent.
-#   bash scripts/run.sh [CONFIG] [OUT_DIR]
+# The main job of the README: set-up, a release build, then the whole experiment with
+# `sfa-icac reproduce` (frames -> SFA -> every agent run -> Table 1 and Fig. 2).
+#
+#   bash scripts/run.sh                       # the quick experiment (configs/quick.toml) -> runs/quick
+#   bash scripts/run.sh configs/paper.toml    # the paper's size -> runs/paper
+#   bash scripts/run.sh CONFIG OUT            # any config, any folder
+#
+# Run it again with the same arguments to continue after a stop (Ctrl-C, a crash, a reboot):
+# finished steps are skipped, interrupted runs resume. It ends with Table 1 and the report's path.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-CONFIG=${1:-configs/paper.toml}
-OUT=${2:-runs}
+CONFIG=${1:-configs/quick.toml}
+name=$(basename "$CONFIG" .toml)
+OUT=${2:-runs/$name}
+[ -f "$CONFIG" ] || { echo "run.sh: config $CONFIG: no such file" >&2; exit 2; }
 bash scripts/setup.sh
-cargo build --release --quiet
+echo "run.sh: building the release binary (the first build takes ~10 min on 2 cores) ..."
+cargo build --release
 B=target/release/sfa-icac
-mkdir -p "$OUT"
-$B collect --config "$CONFIG" --out "$OUT/frames.mcap"
-HELD=$(grep -E '^\s*heldout_steps' "$CONFIG" | head -1 | sed 's/.*= *//' || true)
-$B collect --config "$CONFIG" --seed 1000 ${HELD:+--steps $HELD} --out "$OUT/frames_heldout.mcap"
-$B train-sfa --config "$CONFIG" --frames "$OUT/frames.mcap" --heldout "$OUT/frames_heldout.mcap" --out "$OUT/sfa.model"
-$B train-agent --config "$CONFIG" --agent icac --reward sparse --sfa "$OUT/sfa.model" --out "$OUT/icac_sparse_s0.mcap"
-echo "run.sh: outputs in $OUT/"
+echo "run.sh: $B reproduce --config $CONFIG --out $OUT"
+exec "$B" reproduce --config "$CONFIG" --out "$OUT"

@@ -51,6 +51,25 @@ pub enum ConfigError {
     },
 }
 
+/// A TOML/serde message with Rust's type names said in words ("expected usize" -> "expected an
+/// integer >= 0"), since whoever reads it wrote a config, not Rust.
+fn plain_types(message: &str) -> String {
+    let mut m = message.to_string();
+    for (rust, words) in [
+        ("expected usize", "expected an integer >= 0"),
+        ("expected u64", "expected an integer >= 0"),
+        ("expected u32", "expected an integer from 0 to 4294967295"),
+        ("expected u16", "expected an integer from 0 to 65535"),
+        ("expected u8", "expected an integer from 0 to 255"),
+        ("expected i64", "expected an integer"),
+        ("expected f32", "expected a number"),
+        ("expected f64", "expected a number"),
+    ] {
+        m = m.replace(rust, words);
+    }
+    m
+}
+
 /// Sets one `KEY=VALUE` override in a parsed config table (see [`Config::from_toml_with`]).
 fn apply_override(table: &mut toml::Table, spec: &str) -> Result<(), ConfigError> {
     let err = |message: String| ConfigError::Override {
@@ -204,7 +223,7 @@ pub struct AgentRunConfig {
     /// metres. The paper says only "the goal's Cartesian coordinates" (Sec. 4). Ours: on
     /// (true). In metres the goal is about a quarter of the scale of the unit-variance slow
     /// features (std 0.27, 0.27, 0.22 m) and offset (mean height 0.71 m), so the 20 tanh units
-    /// learn its weights slowly. Measured (README "Results", 10 seeds, sparse): standardised,
+    /// learn its weights slowly. Measured (docs/RESULTS.md "The goal input", 10 seeds, sparse): standardised,
     /// CACLA's last 200 episodes took 32.8 steps instead of 47.1 and ICAC's 34.6 instead of
     /// 48.6; dense was unchanged (35.9 and 34.3 against 35.6 and 33.3). `false` is the
     /// literal reading (and the behaviour before this option).
@@ -380,7 +399,7 @@ impl Config {
     pub fn from_toml(text: &str, origin: &str) -> Result<Config, ConfigError> {
         let cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
             path: origin.to_string(),
-            message: e.to_string().trim_end().to_string(),
+            message: plain_types(e.to_string().trim_end()),
         })?;
         cfg.validate(origin)?;
         Ok(cfg)
@@ -399,10 +418,22 @@ impl Config {
         }
         let mut table: toml::Table = toml::from_str(text).map_err(|e| ConfigError::Parse {
             path: origin.to_string(),
-            message: e.to_string().trim_end().to_string(),
+            message: plain_types(e.to_string().trim_end()),
         })?;
+        // The file on its own first, so that its errors cite its own lines.
+        toml::from_str::<Config>(text).map_err(|e| ConfigError::Parse {
+            path: origin.to_string(),
+            message: plain_types(e.to_string().trim_end()),
+        })?;
+        // Then one override at a time: an error names the override that caused it, not a line
+        // of the merged text, which the user never wrote.
         for spec in overrides {
             apply_override(&mut table, spec)?;
+            let merged = toml::to_string(&table).expect("a TOML table always serialises");
+            toml::from_str::<Config>(&merged).map_err(|e| ConfigError::Override {
+                spec: spec.clone(),
+                message: plain_types(e.message()),
+            })?;
         }
         let merged = toml::to_string(&table).expect("a TOML table always serialises");
         let origin = format!("{origin} with --set {}", overrides.join(" --set "));
@@ -536,11 +567,27 @@ mod tests {
         let unknown = Config::from_toml_with(text, "my.toml", &sets(&["agent.cacla.sigmaa=1"]))
             .unwrap_err()
             .to_string();
+        // It names the override, and no line of the merged text (which the user never wrote).
         assert!(
-            unknown.contains("my.toml") && unknown.contains("--set agent.cacla.sigmaa=1"),
+            unknown.starts_with("--set agent.cacla.sigmaa=1: unknown field `sigmaa`"),
             "{unknown}"
         );
-        assert!(unknown.contains("sigmaa"), "{unknown}");
+        assert!(
+            !unknown.contains("line") && !unknown.contains("column"),
+            "{unknown}"
+        );
+        // A file's own error still cites its line.
+        let file = Config::from_toml_with("[agent]\nfoo = 1\n", "my.toml", &sets(&["seed=1"]))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            file.contains("my.toml") && file.contains("line 2"),
+            "{file}"
+        );
+        let negative = Config::from_toml_with(text, "my.toml", &sets(&["collect.steps=-5"]))
+            .unwrap_err()
+            .to_string();
+        assert!(negative.ends_with("expected an integer >= 0"), "{negative}");
         let range = Config::from_toml_with(text, "my.toml", &sets(&["agent.cacla.sigma=-1"]))
             .unwrap_err()
             .to_string();

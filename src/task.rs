@@ -76,7 +76,7 @@ pub enum StartPose {
 pub struct TaskConfig {
     /// Reaching = tip within this many metres of the goal. The paper does not give its goal
     /// region's size; calibrated so that the random baseline matches the paper's Random column
-    /// of Table 1 (see README, "Task calibration").
+    /// of Table 1 (see docs/RESULTS.md, "Task calibration").
     pub goal_radius: f32,
     /// Dense reward is `-dense_scale * distance` (metres) when not reaching. The paper gives no
     /// scale; calibrated against the Random column of Table 1 like `goal_radius`.

@@ -201,3 +201,63 @@ fn a_new_map_is_empty_and_reports_its_settings() {
     assert!(!itm.is_empty());
     assert_eq!(itm.len(), 1);
 }
+
+#[test]
+fn removing_a_node_takes_only_its_own_edges_from_its_neighbours() {
+    // A chain a - b - c - d, plus c - e.
+    let mut itm: Itm<()> = Itm::new(1, &config(1.0, 0.0)).unwrap();
+    let [a, b, c, d, e] = [0.0, 1.0, 2.0, 3.0, 4.0].map(|w| itm.add_node(&[w], ()));
+    for (x, y) in [(a, b), (b, c), (c, d), (c, e)] {
+        itm.connect(x, y);
+    }
+    itm.remove_node(b);
+    assert!(!itm.contains(b));
+    assert_eq!(itm.neighbours(a), &[] as &[u32]);
+    let mut nc = itm.neighbours(c).to_vec();
+    nc.sort();
+    assert_eq!(nc, vec![d, e], "c keeps its other edges");
+    assert_eq!(itm.neighbours(d), &[c]);
+    assert_eq!(itm.edge_count(), 2);
+}
+
+#[test]
+fn ties_go_to_the_lowest_node_id() {
+    // x = 1 is exactly as far from nodes at 0 and 2 (and from 0 and 2 again at ids 2, 3):
+    // the winner and the second are the first two of equal distance, in id order.
+    let mut itm: Itm<()> = Itm::new(1, &config(10.0, 0.0)).unwrap();
+    let ids = [0.0, 2.0, 0.0, 2.0].map(|w| itm.add_node(&[w], ()));
+    assert_eq!(itm.nearest(&[1.0]), Some((ids[0], 1.0)));
+    let step = itm.update(&[1.0], || (), |_| ());
+    assert_eq!((step.winner, step.second), (ids[0], Some(ids[1])));
+}
+
+#[test]
+fn a_node_is_inserted_only_strictly_beyond_e_max() {
+    // eps = 0.5: the winner at 0 moves halfway to x = 2, to 1, exactly e_max = 1 from x: not
+    // beyond it, so no insertion; x = 2.5 leaves it 1.25 away: insertion.
+    let mut itm: Itm<()> = Itm::new(1, &config(1.0, 0.5)).unwrap();
+    itm.add_node(&[0.0], ());
+    assert_eq!(itm.update(&[2.0], || (), |_| ()).inserted, None);
+    assert_eq!(itm.len(), 1);
+    assert!(itm.update(&[3.5], || (), |_| ()).inserted.is_some());
+    assert_eq!(itm.len(), 2);
+}
+
+#[test]
+fn the_map_never_grows_beyond_max_nodes() {
+    let cfg = ItmConfig {
+        max_nodes: 3,
+        ..config(0.5, 0.0)
+    };
+    let mut itm: Itm<()> = Itm::new(2, &cfg).unwrap();
+    // Points far apart on a growing spiral: each would get a node without the cap.
+    let mut grew = 0;
+    for k in 0..40 {
+        let (r, a) = (2.0 + k as f32, k as f32 * 2.1);
+        let s = itm.update(&[r * a.cos(), r * a.sin()], || (), |_| ());
+        grew += usize::from(s.inserted.is_some());
+        assert!(itm.len() <= 3, "step {k}: {} nodes", itm.len());
+    }
+    assert_eq!(itm.len(), 3, "the cap is reached");
+    assert!(grew >= 3);
+}

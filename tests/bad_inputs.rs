@@ -97,7 +97,10 @@ fn all_cases(d: &Path) -> Vec<Case> {
         set("agent.itm.max_nodes=1", "max_nodes"),
         set("agent.icac.error_window=1000000000", "error_window"),
         set("agent.icac.average_window=0", "average_window"),
-        set("collect.steps=-5", "steps"),
+        set(
+            "collect.steps=-5",
+            "collect.steps=-5: invalid value: integer `-5`, expected an integer >= 0",
+        ),
         set("collect.steps=1.5", "steps"),
         set("task.goal_radius=-1", "goal_radius"),
         set("task.max_steps=0", "max_steps"),
@@ -107,6 +110,8 @@ fn all_cases(d: &Path) -> Vec<Case> {
         set("seed=9223372036854775807", "seed"),
         set("sfa.layers=3", "layers"),
         set("unknown.section=1", "unknown"),
+        // An unknown key cites the override, not a line of the merged text.
+        set("agent.foo=1", "--set agent.foo=1: unknown field `foo`"),
         set("agent=5", "agent"),
         set("agent.episodes=0", "episodes"),
         set("reproduce.seeds=0", "seeds"),

@@ -470,7 +470,8 @@ fn output_files_exist_and_parse() {
     let out = tmp.path().join("out");
     make_runs(&runs);
     let sum = eval::run_eval(&runs, &out, &fast_opts()).unwrap();
-    assert_eq!(sum.files.len(), 3 + 2 * eval::FIGURES.len() + 1);
+    // table1.{md,csv,json}, aggregate.json, the figures, index.html, inputs.txt.
+    assert_eq!(sum.files.len(), 4 + 2 * eval::FIGURES.len() + 2);
     for f in &sum.files {
         assert!(f.is_file(), "{f:?}");
         assert!(f.starts_with(&out));
@@ -551,8 +552,13 @@ fn output_files_exist_and_parse() {
         let svg = std::fs::read_to_string(out.join(format!("{name}.svg"))).unwrap();
         assert!(svg.len() > 5_000, "{name}.svg is {} bytes", svg.len());
         assert!(svg.contains("<svg") && svg.trim_end().ends_with("</svg>"));
+        let x_label = if name.starts_with("profile_") {
+            "threshold tau (mean steps per episode over the last 200 episodes)"
+        } else {
+            "episode"
+        };
         assert!(
-            svg_texts(&svg).contains(&"episode".to_string()),
+            svg_texts(&svg).contains(&x_label.to_string()),
             "{name}.svg has no x label"
         );
         assert!(svg.contains("<polygon") && svg.contains("<polyline"));
@@ -575,11 +581,23 @@ fn output_files_exist_and_parse() {
     assert!(texts.iter().any(|t| t == "steps per episode"));
     assert!(!texts.iter().any(|t| t.starts_with("Random (n=")));
 
+    // The field's statistics: in table1.md (what reproduce prints), aggregate.json and the page.
+    assert!(sum
+        .markdown
+        .contains("## Interquartile mean and probability of improvement"));
+    let agg: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("aggregate.json")).unwrap())
+            .unwrap();
+    // 2 periods x 3 settings (dense, sparse, both) x 3 agents; x 3 comparisons.
+    assert_eq!(agg["scores"].as_array().unwrap().len(), 18);
+    assert_eq!(agg["improvement"].as_array().unwrap().len(), 18);
+
     // index.html: the table, the runs, the left-out list, the figures by relative path.
     let html = std::fs::read_to_string(out.join("index.html")).unwrap();
     assert!(html.contains("<table") && html.contains("-423.58"));
     assert!(html.contains("truncated.mcap") && html.contains("incomplete run"));
     assert!(html.contains("zz_copy.mcap"));
+    assert!(html.contains("<h2>Interquartile mean and probability of improvement</h2>"));
     for name in eval::FIGURES {
         assert!(html.contains(&format!("src=\"{name}.svg\"")));
         assert!(html.contains(&format!("href=\"{name}.png\"")));

@@ -321,3 +321,101 @@ fn t_distribution_edges_are_nan_or_exact_never_a_panic() {
     assert_eq!(student_t_two_sided_p(0.0, 3.0), 1.0);
     assert_eq!(student_t_cdf(0.0, 7.0), 0.5);
 }
+
+#[test]
+fn iqm_is_the_mean_of_the_middle_half_as_scipy_trim_mean_cuts_it() {
+    // scipy.stats.trim_mean(x, 0.25) cuts floor(n / 4) values from each end of the sorted data.
+    assert_eq!(iqm(&[]), None);
+    assert_eq!(iqm(&[7.0]), Some(7.0));
+    assert_abs_diff_eq!(iqm(&[3.0, 1.0, 2.0]).unwrap(), 2.0); // n < 4: every value
+    assert_abs_diff_eq!(iqm(&[100.0, 2.0, 1.0, 3.0]).unwrap(), 2.5); // cut 1: (2 + 3) / 2
+    let eight: Vec<f64> = (1..=8).rev().map(f64::from).collect();
+    assert_abs_diff_eq!(iqm(&eight).unwrap(), 4.5); // cut 2: 3 4 5 6
+    let ten = [9.0, 1.0, 100.0, 2.0, 8.0, 3.0, 7.0, 4.0, 6.0, 5.0];
+    assert_abs_diff_eq!(iqm(&ten).unwrap(), 5.5); // cut 2: 3..=8; the outlier 100 is gone
+    let eleven: Vec<f64> = (0..11).map(f64::from).collect();
+    assert_abs_diff_eq!(iqm(&eleven).unwrap(), 5.0); // cut 2: 2..=8
+}
+
+#[test]
+fn probability_below_counts_pairs_with_ties_half() {
+    assert_eq!(probability_below(&[], &[1.0]), None);
+    assert_eq!(probability_below(&[1.0], &[]), None);
+    // (1<2) (1<3) (2=2: half) (2<3): 3.5 of 4 pairs.
+    assert_abs_diff_eq!(probability_below(&[1.0, 2.0], &[2.0, 3.0]).unwrap(), 0.875);
+    assert_abs_diff_eq!(probability_below(&[2.0, 3.0], &[1.0, 2.0]).unwrap(), 0.125);
+    assert_abs_diff_eq!(probability_below(&[4.0], &[4.0]).unwrap(), 0.5);
+    // Each x against 4, 3, 2, 1 larger ys: 10 of 16.
+    let x = [10.0, 20.0, 30.0, 40.0];
+    let y = [15.0, 25.0, 35.0, 45.0];
+    assert_abs_diff_eq!(probability_below(&x, &y).unwrap(), 0.625);
+    // P(x < y) + P(y < x) = 1 (ties counted half on both sides).
+    let a = [1.0, 5.0, 5.0, 9.0, 2.0];
+    let b = [5.0, 3.0, 8.0];
+    assert_abs_diff_eq!(
+        probability_below(&a, &b).unwrap() + probability_below(&b, &a).unwrap(),
+        1.0,
+        epsilon = 1e-12
+    );
+}
+
+#[test]
+fn a_stratified_bootstrap_of_one_stratum_is_the_plain_bootstrap() {
+    // The same generator, the same draws: one stratum gives bootstrap_mean_ci's interval.
+    let v = [3.0, 9.0, 1.0, 7.0, 4.0, 12.0, 5.0];
+    for (level, seed) in [(0.95, 1), (0.8, 77)] {
+        let plain = bootstrap_mean_ci(&v, 2000, level, seed).unwrap();
+        let strat = stratified_bootstrap_ci(&[&v], |s| mean(&s[0]), 2000, level, seed).unwrap();
+        assert_eq!(plain, strat, "level {level}");
+    }
+}
+
+#[test]
+fn a_stratified_bootstrap_keeps_each_strata_size_and_values() {
+    let a = [5.0, 5.0, 5.0];
+    let b = [0.0, 10.0];
+    // Sizes are kept: 3 and 2 in every resample.
+    let sizes = stratified_bootstrap_ci(
+        &[&a, &b],
+        |s| Some((s[0].len() * 10 + s[1].len()) as f64),
+        500,
+        0.95,
+        3,
+    )
+    .unwrap();
+    assert_eq!(
+        (sizes.low, sizes.high, sizes.degenerate),
+        (32.0, 32.0, false)
+    );
+    // Strata are resampled apart: stratum 0 only ever holds its own value.
+    let first = stratified_bootstrap_ci(&[&a, &b], |s| mean(&s[0]), 500, 0.95, 3).unwrap();
+    assert_eq!((first.low, first.high), (5.0, 5.0));
+    // Stratum 1's mean takes 0, 5 or 10: the 95% interval spans the extremes.
+    let second = stratified_bootstrap_ci(&[&a, &b], |s| mean(&s[1]), 2000, 0.95, 3).unwrap();
+    assert_eq!((second.low, second.high), (0.0, 10.0));
+    // The bounds are the alpha and 1 - alpha quantiles of the resampled statistic, recomputed.
+    let c = [1.0, 2.0, 4.0, 8.0, 16.0];
+    let ci = stratified_bootstrap_ci(&[&c], |s| iqm(&s[0]), 3000, 0.9, 11).unwrap();
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let mut stats: Vec<f64> = (0..3000)
+        .map(|_| {
+            let s: Vec<f64> = (0..5).map(|_| c[rng.random_range(0..5)]).collect();
+            iqm(&s).unwrap()
+        })
+        .collect();
+    stats.sort_by(f64::total_cmp);
+    assert_eq!(ci.low, quantile_sorted(&stats, 0.05).unwrap());
+    assert_eq!(ci.high, quantile_sorted(&stats, 0.95).unwrap());
+    assert!(ci.low < ci.high);
+    // One value per stratum: degenerate; an empty stratum: none.
+    let one = stratified_bootstrap_ci(&[&[2.0][..], &[3.0][..]], |s| mean(&s.concat()), 9, 0.95, 0);
+    assert_eq!(
+        one.map(|c| (c.low, c.high, c.degenerate)),
+        Some((2.5, 2.5, true))
+    );
+    assert_eq!(
+        stratified_bootstrap_ci(&[&a, &[]], |s| mean(&s[0]), 9, 0.95, 0),
+        None
+    );
+}

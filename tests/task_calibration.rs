@@ -1,5 +1,5 @@
 //! The task is calibrated against the paper's Random column of Table 1 (mean ~198-201 steps,
-//! ~98% of sparse episodes reached; README "Task calibration" has the 1,000-episode figures).
+//! ~98% of sparse episodes reached; docs/RESULTS.md "Task calibration" has the 1,000-episode figures).
 //! This checks the default config on 1,000 random episodes, with bounds of about +-20%: the
 //! heavy tail of time-outs (6-9% of episodes run the full 1,000 steps) makes the mean of 1,000
 //! episodes vary between seeds (measured 188, 198, 198, 202 and 223 steps).

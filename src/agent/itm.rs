@@ -207,7 +207,8 @@ impl<T> Itm<T> {
         self.payload.get_mut(id as usize).and_then(|p| p.as_mut())
     }
 
-    /// Nearest node and its distance (`None` for an empty map).
+    /// Nearest node and its distance (`None` for an empty map). Of nodes at the same distance
+    /// the lowest id wins, so a map's answers never depend on rounding order.
     pub fn nearest(&self, x: &[f32]) -> Option<(NodeId, f32)> {
         let (n, d2, _, _) = self.nearest_two(x)?;
         Some((n, d2.sqrt()))

@@ -41,6 +41,7 @@ fn rel(path: &Path, base: &Path) -> String {
 /// The page.
 pub fn index_html(
     table: &Table1,
+    aggregate: &super::aggregate::Aggregate,
     runs: &[Run],
     left_out: &[LeftOut],
     runs_dir: &Path,
@@ -85,6 +86,7 @@ pub fn index_html(
         }
         s.push_str("</ul>\n");
     }
+    s.push_str(&aggregate.to_html());
     s.push_str("<h2>Figures</h2>\n");
     for f in figures {
         let _ = writeln!(

@@ -12,6 +12,7 @@
 //!   group, then mean over seeds with a band of +-1 standard error of the mean across seeds;
 //!   the ITM node count is not smoothed (it is a state, not a per-episode outcome).
 
+pub mod aggregate;
 pub mod curves;
 pub mod html;
 pub mod load;
@@ -148,13 +149,15 @@ pub struct EvalSummary {
 }
 
 /// Names of the figure files (without extension) written by [`run_eval`].
-pub const FIGURES: [&str; 6] = [
+pub const FIGURES: [&str; 8] = [
     "fig2_dense_return",
     "fig2_sparse_return",
     "fig2_dense_steps",
     "fig2_sparse_steps",
     "icac_itm_nodes",
     "icac_intrinsic",
+    "profile_dense_steps",
+    "profile_sparse_steps",
 ];
 
 fn agent_color(a: AgentKind) -> (u8, u8, u8) {
@@ -251,13 +254,22 @@ pub fn run_eval(
     let mut notes = Vec::new();
 
     let table = table::compute_table1(&loaded.runs, opts);
-    let markdown = table.to_markdown();
+    let aggregate = aggregate::compute(&table, opts);
+    let markdown = format!("{}\n{}", table.to_markdown(), aggregate.to_markdown());
     write_output(out_dir, "table1.md", markdown.as_bytes(), &mut files)?;
     write_output(out_dir, "table1.csv", table.to_csv().as_bytes(), &mut files)?;
     write_output(
         out_dir,
         "table1.json",
         table.to_json().as_bytes(),
+        &mut files,
+    )?;
+    let aggregate_json =
+        serde_json::to_string_pretty(&aggregate).expect("the statistics serialise");
+    write_output(
+        out_dir,
+        "aggregate.json",
+        aggregate_json.as_bytes(),
         &mut files,
     )?;
 
@@ -423,6 +435,44 @@ pub fn run_eval(
             },
         ));
     }
+    // Performance profiles (Agarwal et al. 2021, Sec. 4.2): x is the threshold tau in steps,
+    // so that a profile plots like a curve over `0..len`.
+    for reward in RewardKind::ALL {
+        let series: Vec<plot::Series> = aggregate
+            .profiles
+            .iter()
+            .filter(|p| p.reward == reward)
+            .map(|p| plot::Series {
+                label: format!("{} (n={})", p.agent.label(), p.runs),
+                color: agent_color(p.agent),
+                curve: curves::Curve {
+                    mean: p.fraction.clone(),
+                    low: p.low.clone(),
+                    high: p.high.clone(),
+                    runs: p.runs,
+                },
+            })
+            .collect();
+        figures.push((
+            format!("profile_{}_steps", reward.as_str()),
+            plot::Figure {
+                title: format!(
+                    "Performance profile ({}): final mean steps per episode",
+                    reward.label()
+                ),
+                x_label: format!(
+                    "threshold tau (mean steps per episode over the last {} episodes)",
+                    opts.final_window
+                ),
+                y_label: "fraction of runs below tau".into(),
+                note: format!(
+                    "one point per run; shaded: {:.0}% percentile bootstrap CI over runs",
+                    opts.confidence * 100.0
+                ),
+                series,
+            },
+        ));
+    }
     let family = font.as_ref().map(|(f, _)| f.as_str());
     let mut captions = Vec::new();
     for (name, fig) in &figures {
@@ -442,6 +492,7 @@ pub fn run_eval(
         .collect();
     let page = html::index_html(
         &table,
+        &aggregate,
         &loaded.runs,
         &loaded.left_out,
         runs_dir,

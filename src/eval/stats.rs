@@ -1,7 +1,8 @@
 //! eval::stats: the arithmetic behind Table 1 and the curves: means, sample standard deviation,
 //! Pearson's correlation, the trailing moving average, the percentile bootstrap confidence
 //! interval over seeds, Welch's t-test and the Student-t CDF (via statrs's regularized
-//! incomplete beta function).
+//! incomplete beta function); and the statistics of Agarwal et al. (2021): the interquartile
+//! mean, the probability of improvement and the stratified bootstrap.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -185,4 +186,89 @@ pub fn student_t_cdf(t: f64, df: f64) -> f64 {
 /// NaN where it is undefined (`a <= 0`, `b <= 0`, `x` outside [0, 1] or NaN), never a panic.
 fn incomplete_beta(x: f64, a: f64, b: f64) -> f64 {
     statrs::function::beta::checked_beta_reg(a, b, x).unwrap_or(f64::NAN)
+}
+
+/// The interquartile mean (Agarwal et al. 2021, "Deep RL at the edge of the statistical
+/// precipice"): the mean of the middle half of the values, as rliable computes it with
+/// `scipy.stats.trim_mean(x, 0.25)`: sort, cut `floor(n / 4)` values from each end, take the
+/// mean of the rest (all of them when n < 4). `None` without values.
+pub fn iqm(values: &[f64]) -> Option<f64> {
+    if values.is_empty() {
+        return None;
+    }
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    let cut = v.len() / 4;
+    mean(&v[cut..v.len() - cut])
+}
+
+/// The probability that a value drawn from `x` is below one drawn from `y`, ties counting
+/// half: `(#{x_i < y_j} + #{x_i = y_j} / 2) / (n m)`, the Mann-Whitney U statistic over `n m`.
+/// With steps per episode (fewer is better) this is the probability of improvement of `x`
+/// over `y` (Agarwal et al. 2021, Sec. 4.3). `None` when either side is empty.
+pub fn probability_below(x: &[f64], y: &[f64]) -> Option<f64> {
+    if x.is_empty() || y.is_empty() {
+        return None;
+    }
+    let mut u = 0.0;
+    for &a in x {
+        for &b in y {
+            u += if a < b {
+                1.0
+            } else if a == b {
+                0.5
+            } else {
+                0.0
+            };
+        }
+    }
+    Some(u / (x.len() * y.len()) as f64)
+}
+
+/// Stratified percentile bootstrap CI of `statistic` (Agarwal et al. 2021, Sec. 4.1): each
+/// resample draws every stratum's values again with replacement, independently and at the
+/// stratum's own size, and evaluates `statistic` on the resampled strata; the interval is the
+/// `(1 - level) / 2` and `(1 + level) / 2` quantiles of those values. Strata are the groups
+/// whose sizes the experiment fixed (the runs of one task, or of one agent on one task).
+/// ChaCha8 seeded with `seed`; degenerate (flagged) when every stratum has one value; `None`
+/// when a stratum is empty or the statistic is not finite on the data.
+pub fn stratified_bootstrap_ci(
+    strata: &[&[f64]],
+    statistic: impl Fn(&[Vec<f64>]) -> Option<f64>,
+    resamples: usize,
+    level: f64,
+    seed: u64,
+) -> Option<ConfidenceInterval> {
+    if strata.is_empty() || strata.iter().any(|s| s.is_empty()) {
+        return None;
+    }
+    let data: Vec<Vec<f64>> = strata.iter().map(|s| s.to_vec()).collect();
+    let point = statistic(&data).filter(|v| v.is_finite())?;
+    if strata.iter().all(|s| s.len() == 1) {
+        return Some(ConfidenceInterval {
+            low: point,
+            high: point,
+            degenerate: true,
+        });
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut sample = data.clone();
+    let mut values = Vec::with_capacity(resamples.max(1));
+    for _ in 0..resamples.max(1) {
+        for (s, out) in strata.iter().zip(sample.iter_mut()) {
+            for o in out.iter_mut() {
+                *o = s[rng.random_range(0..s.len())];
+            }
+        }
+        if let Some(v) = statistic(&sample).filter(|v| v.is_finite()) {
+            values.push(v);
+        }
+    }
+    values.sort_by(f64::total_cmp);
+    let alpha = (1.0 - level) / 2.0;
+    Some(ConfidenceInterval {
+        low: quantile_sorted(&values, alpha)?,
+        high: quantile_sorted(&values, 1.0 - alpha)?,
+        degenerate: false,
+    })
 }

@@ -1,0 +1,556 @@
+//! eval::aggregate: the statistics that deep-RL papers now report beside Table 1 (Agarwal et
+//! al. 2021, "Deep RL at the edge of the statistical precipice", the rliable library): the
+//! interquartile mean (IQM) and the mean of per-run scores with stratified bootstrap CIs, the
+//! probability of improvement of one agent over another with its CI, and performance profiles
+//! (the fraction of runs below each threshold, with a bootstrap band).
+//!
+//! The score of a run is its mean steps per episode over a period (all episodes, or the last
+//! `final_window`), the numbers of Table 1's steps columns. Fewer is better. Steps have the same
+//! scale in both reward settings (the same arm, goals and step limit), so they are pooled
+//! without normalisation; the reward settings are the strata ("tasks" in rliable): a pooled
+//! statistic resamples each setting's runs separately, and the pooled probability of
+//! improvement is the mean of the two settings' probabilities (rliable's definition).
+
+use super::stats::{self, ConfidenceInterval};
+use super::table::{Period, Quantity, Table1};
+use super::EvalOptions;
+use crate::agent::AgentKind;
+use crate::task::RewardKind;
+use serde::Serialize;
+
+/// IQM and mean of one agent's per-run scores, in one reward setting or both.
+#[derive(Clone, Debug, Serialize)]
+pub struct ScoreCell {
+    /// All episodes or the final window.
+    pub period: Period,
+    /// The reward setting; `None`: both, pooled (stratified by setting).
+    pub reward: Option<RewardKind>,
+    /// The agent.
+    pub agent: AgentKind,
+    /// Runs pooled.
+    pub runs: usize,
+    /// Mean of the per-run scores (`None` without runs).
+    pub mean: Option<f64>,
+    /// Its stratified bootstrap CI.
+    pub mean_ci: Option<ConfidenceInterval>,
+    /// Interquartile mean of the per-run scores ([`stats::iqm`]).
+    pub iqm: Option<f64>,
+    /// Its stratified bootstrap CI.
+    pub iqm_ci: Option<ConfidenceInterval>,
+}
+
+/// The probability that `better`'s run takes fewer steps than `than`'s.
+#[derive(Clone, Debug, Serialize)]
+pub struct ImprovementCell {
+    /// All episodes or the final window.
+    pub period: Period,
+    /// The reward setting; `None`: the mean over both settings.
+    pub reward: Option<RewardKind>,
+    /// The agent whose improvement is measured.
+    pub better: AgentKind,
+    /// The agent it is compared with.
+    pub than: AgentKind,
+    /// `P(score of better < score of than)`, ties half ([`stats::probability_below`]).
+    pub probability: Option<f64>,
+    /// Its stratified bootstrap CI (each agent's runs of each setting resampled apart).
+    pub ci: Option<ConfidenceInterval>,
+}
+
+/// A performance profile: for each threshold `tau = 0, 1, 2, ...` steps, the fraction of an
+/// agent's runs whose final mean steps are below `tau`.
+#[derive(Clone, Debug, Serialize)]
+pub struct Profile {
+    /// The reward setting.
+    pub reward: RewardKind,
+    /// The agent.
+    pub agent: AgentKind,
+    /// Runs.
+    pub runs: usize,
+    /// Per threshold `tau` (the index, in steps): the fraction of runs below it.
+    pub fraction: Vec<f64>,
+    /// Per threshold: the bootstrap CI's lower bound (over the runs).
+    pub low: Vec<f64>,
+    /// Per threshold: its upper bound.
+    pub high: Vec<f64>,
+}
+
+/// Everything this module computes for one report.
+#[derive(Clone, Debug, Serialize)]
+pub struct Aggregate {
+    /// Bootstrap resamples per interval.
+    pub resamples: usize,
+    /// Confidence level.
+    pub confidence: f64,
+    /// Per period, reward setting (and both) and agent.
+    pub scores: Vec<ScoreCell>,
+    /// ICAC over CACLA, ICAC over Random, CACLA over Random; per period and setting (and both).
+    pub improvement: Vec<ImprovementCell>,
+    /// Final-performance profiles per reward setting and agent.
+    pub profiles: Vec<Profile>,
+}
+
+/// The comparisons reported: (better, than).
+pub const COMPARISONS: [(AgentKind, AgentKind); 3] = [
+    (AgentKind::Icac, AgentKind::Cacla),
+    (AgentKind::Icac, AgentKind::Random),
+    (AgentKind::Cacla, AgentKind::Random),
+];
+
+/// The reward settings of a row: one, or both (`None`).
+fn settings(reward: Option<RewardKind>) -> Vec<RewardKind> {
+    reward.map_or(RewardKind::ALL.to_vec(), |r| vec![r])
+}
+
+/// Computes every statistic from Table 1's per-run steps. Each interval uses its own bootstrap
+/// seed (`opts.bootstrap_seed` + 1000 + its index), so adding a row changes no other row.
+pub fn compute(table: &Table1, opts: &EvalOptions) -> Aggregate {
+    let scores_of = |period: Period, reward: RewardKind, agent: AgentKind| -> &[f64] {
+        &table.cell(Quantity::Steps, reward, period, agent).per_seed
+    };
+    let mut next_seed = opts.bootstrap_seed.wrapping_add(1000);
+    let mut seed = || {
+        next_seed = next_seed.wrapping_add(1);
+        next_seed
+    };
+    let rows: [Option<RewardKind>; 3] = [Some(RewardKind::Dense), Some(RewardKind::Sparse), None];
+    let mut scores = Vec::new();
+    let mut improvement = Vec::new();
+    for period in Period::ALL {
+        for reward in rows {
+            for agent in AgentKind::ALL {
+                let strata: Vec<&[f64]> = settings(reward)
+                    .into_iter()
+                    .map(|r| scores_of(period, r, agent))
+                    .filter(|s| !s.is_empty())
+                    .collect();
+                let pooled: Vec<f64> = strata.iter().flat_map(|s| s.iter().copied()).collect();
+                let flat = |s: &[Vec<f64>]| s.concat();
+                scores.push(ScoreCell {
+                    period,
+                    reward,
+                    agent,
+                    runs: pooled.len(),
+                    mean: stats::mean(&pooled),
+                    mean_ci: stats::stratified_bootstrap_ci(
+                        &strata,
+                        |s| stats::mean(&flat(s)),
+                        opts.bootstrap_resamples,
+                        opts.confidence,
+                        seed(),
+                    ),
+                    iqm: stats::iqm(&pooled),
+                    iqm_ci: stats::stratified_bootstrap_ci(
+                        &strata,
+                        |s| stats::iqm(&flat(s)),
+                        opts.bootstrap_resamples,
+                        opts.confidence,
+                        seed(),
+                    ),
+                });
+            }
+            for (better, than) in COMPARISONS {
+                // Strata in pairs: (better's runs, than's runs) per setting with runs of both.
+                let mut strata: Vec<&[f64]> = Vec::new();
+                for r in settings(reward) {
+                    let (x, y) = (scores_of(period, r, better), scores_of(period, r, than));
+                    if !x.is_empty() && !y.is_empty() {
+                        strata.extend([x, y]);
+                    }
+                }
+                // rliable: the probability per task, then the mean over tasks.
+                let poi = |s: &[Vec<f64>]| {
+                    let per_task: Option<Vec<f64>> = s
+                        .chunks(2)
+                        .map(|p| stats::probability_below(&p[0], &p[1]))
+                        .collect();
+                    stats::mean(&per_task?)
+                };
+                let data: Vec<Vec<f64>> = strata.iter().map(|s| s.to_vec()).collect();
+                improvement.push(ImprovementCell {
+                    period,
+                    reward,
+                    better,
+                    than,
+                    probability: poi(&data),
+                    ci: stats::stratified_bootstrap_ci(
+                        &strata,
+                        poi,
+                        opts.bootstrap_resamples,
+                        opts.confidence,
+                        seed(),
+                    ),
+                });
+            }
+        }
+    }
+    let mut profiles = Vec::new();
+    let all: Vec<f64> = table
+        .cells
+        .iter()
+        .filter(|c| c.quantity == Quantity::Steps && c.period == Period::FinalPerformance)
+        .flat_map(|c| c.per_seed.iter().copied())
+        .filter(|v| v.is_finite())
+        .collect();
+    // Thresholds 0 ..= the largest score + 1, one step apart (bounded: a score is at most the
+    // step limit, and a damaged value cannot ask for a huge curve).
+    let top = all
+        .iter()
+        .copied()
+        .fold(0.0, f64::max)
+        .clamp(0.0, 1e5)
+        .ceil() as usize
+        + 1;
+    for reward in RewardKind::ALL {
+        for agent in AgentKind::ALL {
+            let runs = scores_of(Period::FinalPerformance, reward, agent);
+            if runs.is_empty() {
+                continue;
+            }
+            profiles.push(profile(reward, agent, runs, top, opts, seed()));
+        }
+    }
+    Aggregate {
+        resamples: opts.bootstrap_resamples,
+        confidence: opts.confidence,
+        scores,
+        improvement,
+        profiles,
+    }
+}
+
+/// One performance profile with a pointwise percentile bootstrap band (the runs resampled with
+/// replacement, the same resample for every threshold).
+fn profile(
+    reward: RewardKind,
+    agent: AgentKind,
+    runs: &[f64],
+    top: usize,
+    opts: &EvalOptions,
+    seed: u64,
+) -> Profile {
+    use rand::{Rng, SeedableRng};
+    let fraction_below = |v: &[f64]| -> Vec<f64> {
+        (0..=top)
+            .map(|tau| v.iter().filter(|&&x| x < tau as f64).count() as f64 / v.len() as f64)
+            .collect()
+    };
+    let fraction = fraction_below(runs);
+    let (low, high) = if runs.len() < 2 {
+        (fraction.clone(), fraction.clone())
+    } else {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let b = opts.bootstrap_resamples.max(1);
+        let mut at: Vec<Vec<f64>> = vec![Vec::with_capacity(b); top + 1];
+        let mut sample = vec![0.0; runs.len()];
+        for _ in 0..b {
+            for s in sample.iter_mut() {
+                *s = runs[rng.random_range(0..runs.len())];
+            }
+            for (tau, f) in fraction_below(&sample).into_iter().enumerate() {
+                at[tau].push(f);
+            }
+        }
+        let alpha = (1.0 - opts.confidence) / 2.0;
+        at.iter_mut()
+            .map(|v| {
+                v.sort_by(f64::total_cmp);
+                (
+                    stats::quantile_sorted(v, alpha).unwrap_or(f64::NAN),
+                    stats::quantile_sorted(v, 1.0 - alpha).unwrap_or(f64::NAN),
+                )
+            })
+            .unzip()
+    };
+    Profile {
+        reward,
+        agent,
+        runs: runs.len(),
+        fraction,
+        low,
+        high,
+    }
+}
+
+fn setting_label(reward: Option<RewardKind>) -> &'static str {
+    match reward {
+        Some(RewardKind::Dense) => "dense",
+        Some(RewardKind::Sparse) => "sparse",
+        None => "both (stratified)",
+    }
+}
+
+fn fmt(x: Option<f64>, ci: Option<&ConfidenceInterval>) -> String {
+    match x {
+        Some(v) if v.is_finite() => format!("{v:.2} {}", super::table::fmt_ci(ci)),
+        _ => "n/a".into(),
+    }
+}
+
+/// The score table's header and rows, shared by Markdown and HTML.
+const SCORE_HEADER: [&str; 6] = ["period", "reward", "agent", "runs", "mean [CI]", "IQM [CI]"];
+const IMPROVEMENT_HEADER: [&str; 4] = ["period", "reward", "comparison", "P(improvement) [CI]"];
+
+impl Aggregate {
+    fn score_rows(&self) -> Vec<Vec<String>> {
+        self.scores
+            .iter()
+            .map(|c| {
+                vec![
+                    c.period.label().to_string(),
+                    setting_label(c.reward).to_string(),
+                    c.agent.label().to_string(),
+                    c.runs.to_string(),
+                    fmt(c.mean, c.mean_ci.as_ref()),
+                    fmt(c.iqm, c.iqm_ci.as_ref()),
+                ]
+            })
+            .collect()
+    }
+
+    fn improvement_rows(&self) -> Vec<Vec<String>> {
+        self.improvement
+            .iter()
+            .map(|c| {
+                vec![
+                    c.period.label().to_string(),
+                    setting_label(c.reward).to_string(),
+                    format!("{} vs {}", c.better.label(), c.than.label()),
+                    fmt(c.probability, c.ci.as_ref()),
+                ]
+            })
+            .collect()
+    }
+
+    fn scores_note(&self) -> String {
+        format!(
+            "Score of a run: its mean steps per episode over the period (fewer is better). \
+             {:.0}% stratified percentile bootstrap CIs, {} resamples; \"both\" pools the two \
+             reward settings, resampling each setting's runs separately.",
+            self.confidence * 100.0,
+            self.resamples
+        )
+    }
+
+    const IMPROVEMENT_NOTE: &'static str =
+        "Probability of improvement: P(a run of the first agent takes fewer steps than a run \
+         of the second), ties counting half; 0.5 = no difference. \"both\" is the mean of the \
+         two settings' probabilities (rliable's definition).";
+
+    /// The Markdown section (appended to `table1.md`).
+    pub fn to_markdown(&self) -> String {
+        let table = |header: &[&str], rows: Vec<Vec<String>>| {
+            let mut t = format!(
+                "| {} |\n|{}\n",
+                header.join(" | "),
+                "---|".repeat(header.len())
+            );
+            for r in rows {
+                t.push_str(&format!("| {} |\n", r.join(" | ")));
+            }
+            t
+        };
+        format!(
+            "## Interquartile mean and probability of improvement (Agarwal et al. 2021)\n\n{}\n\n{}\n{}\n\n{}",
+            self.scores_note(),
+            table(&SCORE_HEADER, self.score_rows()),
+            Self::IMPROVEMENT_NOTE,
+            table(&IMPROVEMENT_HEADER, self.improvement_rows()),
+        )
+    }
+
+    /// The same section for `index.html`.
+    pub fn to_html(&self) -> String {
+        use super::html::escape;
+        let table = |header: &[&str], rows: Vec<Vec<String>>| {
+            let mut t = String::from("<table>\n<tr>");
+            for h in header {
+                t.push_str(&format!("<th>{}</th>", escape(h)));
+            }
+            t.push_str("</tr>\n");
+            for r in rows {
+                t.push_str("<tr>");
+                for c in r {
+                    t.push_str(&format!("<td>{}</td>", escape(&c)));
+                }
+                t.push_str("</tr>\n");
+            }
+            t.push_str("</table>\n");
+            t
+        };
+        format!(
+            "<h2>Interquartile mean and probability of improvement</h2>\n<p>{}</p>\n{}<p>{}</p>\n{}",
+            escape(&self.scores_note()),
+            table(&SCORE_HEADER, self.score_rows()),
+            escape(Self::IMPROVEMENT_NOTE),
+            table(&IMPROVEMENT_HEADER, self.improvement_rows()),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::eval::table::Cell;
+
+    /// A Table 1 whose steps cells hold `steps(reward, period, agent)` per run.
+    fn table(steps: impl Fn(RewardKind, Period, AgentKind) -> Vec<f64>) -> Table1 {
+        let mut cells = Vec::new();
+        for quantity in Quantity::ALL {
+            for reward in RewardKind::ALL {
+                for period in Period::ALL {
+                    for agent in AgentKind::ALL {
+                        let per_seed = match quantity {
+                            Quantity::Steps => steps(reward, period, agent),
+                            Quantity::Reward => vec![],
+                        };
+                        cells.push(Cell {
+                            quantity,
+                            reward,
+                            period,
+                            agent,
+                            seeds: (0..per_seed.len() as u64).collect(),
+                            episodes_used: vec![200; per_seed.len()],
+                            mean: stats::mean(&per_seed),
+                            ci: None,
+                            per_seed,
+                            paper: 0.0,
+                        });
+                    }
+                }
+            }
+        }
+        Table1 {
+            final_window: 200,
+            bootstrap_resamples: 0,
+            bootstrap_seed: 0,
+            confidence: 0.95,
+            cells,
+            welch: vec![],
+            short_runs: vec![],
+        }
+    }
+
+    fn hand() -> Table1 {
+        table(|reward, _, agent| match (reward, agent) {
+            (RewardKind::Dense, AgentKind::Icac) => vec![10.0, 20.0, 30.0, 40.0],
+            (RewardKind::Dense, AgentKind::Cacla) => vec![15.0, 25.0, 35.0, 45.0],
+            (RewardKind::Sparse, AgentKind::Icac) => vec![1.0, 2.0],
+            (RewardKind::Sparse, AgentKind::Cacla) => vec![3.0, 4.0],
+            (_, AgentKind::Random) => vec![150.0, 200.0],
+        })
+    }
+
+    fn opts() -> EvalOptions {
+        EvalOptions {
+            bootstrap_resamples: 2000,
+            ..EvalOptions::default()
+        }
+    }
+
+    #[test]
+    fn scores_and_improvements_match_the_hand_computed_values() {
+        let a = compute(&hand(), &opts());
+        let score = |reward: Option<RewardKind>, agent| {
+            a.scores
+                .iter()
+                .find(|c| {
+                    c.period == Period::FinalPerformance && c.reward == reward && c.agent == agent
+                })
+                .unwrap()
+        };
+        // Dense ICAC: IQM of 10 20 30 40 cuts one each end: (20 + 30) / 2.
+        let d = score(Some(RewardKind::Dense), AgentKind::Icac);
+        assert_eq!((d.runs, d.mean, d.iqm), (4, Some(25.0), Some(25.0)));
+        // Both settings pooled: 1 2 10 20 30 40, IQM (2 + 10 + 20 + 30) / 4, mean 103 / 6.
+        let b = score(None, AgentKind::Icac);
+        assert_eq!(b.runs, 6);
+        assert_eq!(b.iqm, Some(15.5));
+        assert!((b.mean.unwrap() - 103.0 / 6.0).abs() < 1e-12);
+        // Pooled CIs resample each setting apart: the mean's CI stays inside what a resample
+        // of 4 dense and 2 sparse runs can give (min (10*4 + 1*2) / 6 = 7, max 42).
+        let ci = b.mean_ci.unwrap();
+        assert!(
+            ci.low >= 7.0 && ci.high <= 42.0 && ci.low < ci.high,
+            "{ci:?}"
+        );
+        let poi = |reward: Option<RewardKind>, better, than| {
+            a.improvement
+                .iter()
+                .find(|c| {
+                    c.period == Period::FinalPerformance
+                        && c.reward == reward
+                        && c.better == better
+                        && c.than == than
+                })
+                .unwrap()
+        };
+        let ic = |r| {
+            poi(r, AgentKind::Icac, AgentKind::Cacla)
+                .probability
+                .unwrap()
+        };
+        assert_eq!(ic(Some(RewardKind::Dense)), 0.625);
+        assert_eq!(ic(Some(RewardKind::Sparse)), 1.0);
+        // Both: the mean of the settings' probabilities (rliable), not the pooled pairs'.
+        assert_eq!(ic(None), 0.8125);
+        let sparse = poi(Some(RewardKind::Sparse), AgentKind::Icac, AgentKind::Cacla);
+        let c = sparse.ci.unwrap();
+        // Every resample of {1, 2} vs {3, 4} keeps ICAC below: the CI is [1, 1].
+        assert_eq!((c.low, c.high), (1.0, 1.0));
+        assert_eq!(
+            poi(None, AgentKind::Icac, AgentKind::Random).probability,
+            Some(1.0)
+        );
+        assert_eq!(a.scores.len(), 18);
+        assert_eq!(a.improvement.len(), 18);
+    }
+
+    #[test]
+    fn a_profile_is_the_fraction_of_runs_below_each_threshold() {
+        let a = compute(&hand(), &opts());
+        let p = a
+            .profiles
+            .iter()
+            .find(|p| p.reward == RewardKind::Dense && p.agent == AgentKind::Icac)
+            .unwrap();
+        // Thresholds 0 ..= 201 (the largest score, 200, plus one).
+        assert_eq!(p.fraction.len(), 202);
+        assert_eq!(p.fraction[10], 0.0); // 10 is not below 10
+        assert_eq!(p.fraction[11], 0.25);
+        assert_eq!(p.fraction[25], 0.5);
+        assert_eq!(p.fraction[41], 1.0);
+        for t in 0..p.fraction.len() {
+            assert!(
+                p.low[t] <= p.fraction[t] && p.fraction[t] <= p.high[t],
+                "tau {t}"
+            );
+        }
+        // Below every score and above every score, the band is exact.
+        assert_eq!((p.low[5], p.high[5]), (0.0, 0.0));
+        assert_eq!((p.low[100], p.high[100]), (1.0, 1.0));
+        assert!(p.low[25] < 0.5 && p.high[25] > 0.5);
+        assert_eq!(a.profiles.len(), 6);
+    }
+
+    #[test]
+    fn missing_runs_give_empty_cells_not_a_panic() {
+        let a = compute(
+            &table(|r, _, agent| match (r, agent) {
+                (RewardKind::Dense, AgentKind::Icac) => vec![5.0],
+                _ => vec![],
+            }),
+            &opts(),
+        );
+        let md = a.to_markdown();
+        assert!(md.contains("n/a"), "{md}");
+        let both = a
+            .improvement
+            .iter()
+            .find(|c| {
+                c.reward.is_none() && c.better == AgentKind::Icac && c.than == AgentKind::Cacla
+            })
+            .unwrap();
+        assert_eq!((both.probability, both.ci.is_none()), (None, true));
+        assert_eq!(a.profiles.len(), 1);
+    }
+}
