@@ -161,11 +161,36 @@ fn plot_err<E: std::error::Error + Send + Sync>(what: &str, e: DrawingAreaErrorK
     format!("{what}: {e}")
 }
 
+/// Calls `put` for every pixel of the segment `a`-`b` (Bresenham 1965, all octants): each
+/// pixel touches the previous one, so a polyline drawn with it has no gaps.
+fn bresenham(a: (i32, i32), b: (i32, i32), put: &mut impl FnMut(i32, i32)) {
+    let (mut x, mut y) = a;
+    let (dx, dy) = ((b.0 - a.0).abs(), -(b.1 - a.1).abs());
+    let (sx, sy) = ((b.0 - a.0).signum(), (b.1 - a.1).signum());
+    let mut err = dx + dy;
+    loop {
+        put(x, y);
+        if (x, y) == b {
+            return;
+        }
+        let e2 = 2 * err;
+        if e2 >= dy {
+            err += dy;
+            x += sx;
+        }
+        if e2 <= dx {
+            err += dx;
+            y += sy;
+        }
+    }
+}
+
 /// Draws `fig` on `root`. `family` is the font family for text; `None` leaves all text out.
 fn draw<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     fig: &Figure,
     family: Option<&str>,
+    raster: bool,
 ) -> Result<(), String> {
     root.fill(&WHITE).map_err(|e| plot_err("background", e))?;
     let (w, h) = root.dim_in_pixel();
@@ -209,8 +234,27 @@ fn draw<DB: DrawingBackend>(
             .enumerate()
             .map(|(i, v)| (i as f64, *v))
             .collect();
-        area.draw(&PathElement::new(pts, c.stroke_width(2)))
-            .map_err(|e| plot_err("line", e))?;
+        if raster {
+            // On a bitmap, plotters draws 1-px lines anti-aliased (Wu's algorithm: steep
+            // segments become faint, broken strokes) and 2-px lines as polygons (spikes at
+            // sharp corners that the data does not have). Solid Bresenham segments at four
+            // offsets make a 2-px line with neither.
+            let px: Vec<(i32, i32)> = pts.iter().map(|p| chart.backend_coord(p)).collect();
+            let mut put = |x: i32, y: i32| {
+                for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                    let _ = root.draw_pixel((x + dx, y + dy), &c);
+                }
+            };
+            if let [only] = px[..] {
+                put(only.0, only.1);
+            }
+            for seg in px.windows(2) {
+                bresenham(seg[0], seg[1], &mut put);
+            }
+        } else {
+            area.draw(&PathElement::new(pts, c.stroke_width(2)))
+                .map_err(|e| plot_err("line", e))?;
+        }
     }
     // Frame and tick marks, in pixels.
     let (px0, py1) = chart.backend_coord(&(x0, y0));
@@ -327,7 +371,7 @@ pub fn render_svg(fig: &Figure) -> Result<String, EvalError> {
     let mut out = String::new();
     {
         let root = SVGBackend::with_string(&mut out, SIZE).into_drawing_area();
-        draw(&root, fig, Some("sans-serif")).map_err(|message| EvalError::Plot {
+        draw(&root, fig, Some("sans-serif"), false).map_err(|message| EvalError::Plot {
             title: fig.title.clone(),
             message,
         })?;
@@ -345,7 +389,7 @@ pub fn render_png(fig: &Figure, family: Option<&str>) -> Result<Vec<u8>, EvalErr
     let mut rgb = vec![255u8; (w * h * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut rgb, SIZE).into_drawing_area();
-        draw(&root, fig, family).map_err(|message| EvalError::Plot {
+        draw(&root, fig, family, true).map_err(|message| EvalError::Plot {
             title: fig.title.clone(),
             message,
         })?;
@@ -364,4 +408,117 @@ pub fn render_png(fig: &Figure, family: Option<&str>) -> Result<Vec<u8>, EvalErr
         writer.finish()?;
     }
     Ok(png_bytes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A noisy learning curve over 1,000 episodes with a stretch of sharp zigzags: what made
+    /// plotters' 2-px bitmap lines break into strokes and grow spikes.
+    fn noisy() -> Figure {
+        let mut mean = Vec::new();
+        let (mut x, mut s) = (150.0f64, 1u64);
+        for i in 0..1000 {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let r = (s >> 33) as f64 / (1u64 << 31) as f64 - 0.5;
+            x = x * 0.97 + (40.0 + 100.0 * (-(i as f64) / 150.0).exp()) * 0.03 + r * 6.0;
+            mean.push(if (600..640).contains(&i) {
+                x + if i % 2 == 0 { 30.0 } else { -30.0 }
+            } else {
+                x
+            });
+        }
+        let curve = Curve {
+            low: mean.iter().map(|m| m - 5.0).collect(),
+            high: mean.iter().map(|m| m + 5.0).collect(),
+            mean,
+            runs: 3,
+        };
+        Figure {
+            title: String::new(),
+            x_label: String::new(),
+            y_label: String::new(),
+            note: String::new(),
+            series: vec![Series {
+                label: String::new(),
+                color: (200, 30, 30),
+                curve,
+            }],
+        }
+    }
+
+    #[test]
+    fn the_png_line_is_unbroken_and_stays_within_the_data() {
+        let fig = noisy();
+        let png = render_png(&fig, None).unwrap();
+        let mut reader = png::Decoder::new(std::io::Cursor::new(&png))
+            .read_info()
+            .unwrap();
+        let mut buf = vec![0; reader.output_buffer_size()];
+        let info = reader.next_frame(&mut buf).unwrap();
+        let (w, h) = (info.width as i32, info.height as i32);
+        let line = |x: i32, y: i32| {
+            let i = 3 * (y * w + x) as usize;
+            buf[i..i + 3] == [200, 30, 30]
+        };
+        // Where each episode's value falls, in pixels (the chart maps the ranges linearly
+        // onto the area inside the margins).
+        let ((x0, x1), (y0, y1)) = ranges(&fig);
+        let (left, right, top, bottom) = (LEFT, w - RIGHT, TOP, h - BOTTOM);
+        let to_px = |i: f64, v: f64| {
+            (
+                left as f64 + (i - x0) / (x1 - x0) * (right - left) as f64,
+                top as f64 + (y1 - v) / (y1 - y0) * (bottom - top) as f64,
+            )
+        };
+        let pts: Vec<(f64, f64)> = fig.series[0]
+            .curve
+            .mean
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| to_px(i as f64, v))
+            .collect();
+        let (first, last) = (pts[0].0.ceil() as i32 + 2, pts[999].0.floor() as i32 - 2);
+        let mut prev: Option<(i32, i32)> = None;
+        for x in first..=last {
+            let rows: Vec<i32> = (top..bottom).filter(|&y| line(x, y)).collect();
+            let (lo, hi) = (
+                *rows
+                    .first()
+                    .unwrap_or_else(|| panic!("column {x}: no line")),
+                *rows.last().unwrap(),
+            );
+            // No gap inside a column's run of line pixels, and each column touches the last.
+            assert_eq!(
+                rows.len() as i32,
+                hi - lo + 1,
+                "column {x}: a gap in {rows:?}"
+            );
+            if let Some((plo, phi)) = prev {
+                assert!(
+                    lo <= phi + 1 && hi + 1 >= plo,
+                    "columns {} and {x} do not touch: {plo}..={phi}, then {rows:?}",
+                    x - 1
+                );
+            }
+            prev = Some((lo, hi));
+            // No spike: every line pixel is within the data of the neighbouring columns (5 px
+            // of slack: the line's width and the rounding of the mapping).
+            let near: Vec<f64> = pts
+                .iter()
+                .filter(|p| (p.0 - x as f64).abs() <= 2.0)
+                .map(|p| p.1)
+                .collect();
+            let (dmin, dmax) = near
+                .iter()
+                .fold((f64::MAX, f64::MIN), |(a, b), &y| (a.min(y), b.max(y)));
+            assert!(
+                lo as f64 >= dmin - 5.0 && hi as f64 <= dmax + 5.0,
+                "column {x}: line rows {lo}..={hi}, data {dmin:.1}..={dmax:.1}"
+            );
+        }
+    }
 }
