@@ -114,6 +114,21 @@ impl ReachEnv {
         })
     }
 
+    /// The fewest steps any policy needs from this episode's start to its goal (the kinematic
+    /// oracle, [`crate::sim::oracle`]; `None` if more than `task.max_steps`). Call it right
+    /// after [`ReachEnv::reset`], before the first step.
+    pub fn oracle_steps(&self) -> Option<u32> {
+        crate::sim::oracle::oracle_steps(
+            &self.geom,
+            self.arm.target(),
+            self.goal,
+            self.task.goal_radius,
+            self.task.max_action_deg.to_radians(),
+            self.task.max_steps,
+        )
+        .map(|(n, _)| n)
+    }
+
     /// The current goal.
     pub fn goal(&self) -> [f32; 3] {
         self.goal

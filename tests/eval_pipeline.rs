@@ -82,6 +82,7 @@ fn write_log(path: &Path, spec: &LogSpec<'_>, mut value: impl FnMut(usize) -> (f
             mean_intrinsic: 1.0 / (1.0 + i as f64) + 0.01 * spec.seed as f64,
             itm_nodes: (i.min(150) as u64) + spec.seed,
             final_distance: 0.1,
+            oracle_steps: Some(2),
             wall_time: i as f64,
         };
         w.write_json("/episode", i as u64 * 1000, &rec).unwrap();
@@ -585,6 +586,7 @@ fn output_files_exist_and_parse() {
     assert!(sum
         .markdown
         .contains("## Interquartile mean and probability of improvement"));
+    assert!(sum.markdown.contains("## Steps over the oracle's"));
     let agg: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("aggregate.json")).unwrap())
             .unwrap();

@@ -11,6 +11,7 @@
 //! statistic resamples each setting's runs separately, and the pooled probability of
 //! improvement is the mean of the two settings' probabilities (rliable's definition).
 
+use super::load::Run;
 use super::stats::{self, ConfidenceInterval};
 use super::table::{Period, Quantity, Table1};
 use super::EvalOptions;
@@ -74,6 +75,26 @@ pub struct Profile {
     pub high: Vec<f64>,
 }
 
+/// How far an agent's runs are from the fewest steps possible (the kinematic oracle,
+/// `sim::oracle`, logged per episode).
+#[derive(Clone, Debug, Serialize)]
+pub struct OracleCell {
+    /// All episodes or the final window.
+    pub period: Period,
+    /// The reward setting.
+    pub reward: RewardKind,
+    /// The agent.
+    pub agent: AgentKind,
+    /// Runs whose every episode of the period has an oracle value.
+    pub runs: usize,
+    /// Mean over those runs of the oracle's mean steps over the period's episodes.
+    pub oracle_steps: Option<f64>,
+    /// Mean over runs of (the run's mean steps) / (the oracle's mean steps), same episodes.
+    pub ratio: Option<f64>,
+    /// Its percentile bootstrap CI over runs.
+    pub ratio_ci: Option<ConfidenceInterval>,
+}
+
 /// Everything this module computes for one report.
 #[derive(Clone, Debug, Serialize)]
 pub struct Aggregate {
@@ -87,6 +108,8 @@ pub struct Aggregate {
     pub improvement: Vec<ImprovementCell>,
     /// Final-performance profiles per reward setting and agent.
     pub profiles: Vec<Profile>,
+    /// Steps over the oracle's, per period, reward setting and agent (runs that logged it).
+    pub oracle: Vec<OracleCell>,
 }
 
 /// The comparisons reported: (better, than).
@@ -103,7 +126,7 @@ fn settings(reward: Option<RewardKind>) -> Vec<RewardKind> {
 
 /// Computes every statistic from Table 1's per-run steps. Each interval uses its own bootstrap
 /// seed (`opts.bootstrap_seed` + 1000 + its index), so adding a row changes no other row.
-pub fn compute(table: &Table1, opts: &EvalOptions) -> Aggregate {
+pub fn compute(table: &Table1, runs: &[Run], opts: &EvalOptions) -> Aggregate {
     let scores_of = |period: Period, reward: RewardKind, agent: AgentKind| -> &[f64] {
         &table.cell(Quantity::Steps, reward, period, agent).per_seed
     };
@@ -209,12 +232,61 @@ pub fn compute(table: &Table1, opts: &EvalOptions) -> Aggregate {
             profiles.push(profile(reward, agent, runs, top, opts, seed()));
         }
     }
+    let mut oracle = Vec::new();
+    for period in Period::ALL {
+        for reward in RewardKind::ALL {
+            for agent in AgentKind::ALL {
+                let mut ratios = Vec::new();
+                let mut oracles = Vec::new();
+                for run in runs
+                    .iter()
+                    .filter(|r| r.agent == agent && r.reward == reward)
+                {
+                    let eps = match period {
+                        Period::LearningSpeed => &run.episodes[..],
+                        Period::FinalPerformance => {
+                            &run.episodes[run.len().saturating_sub(opts.final_window)..]
+                        }
+                    };
+                    let best: Option<Vec<f64>> = eps
+                        .iter()
+                        .map(|e| e.oracle_steps.map(|n| n as f64))
+                        .collect();
+                    let Some(best) = best.filter(|b| !b.is_empty()) else {
+                        continue;
+                    };
+                    let steps: Vec<f64> = eps.iter().map(|e| e.steps as f64).collect();
+                    let (m, o) = (stats::mean(&steps), stats::mean(&best));
+                    if let (Some(m), Some(o)) = (m, o) {
+                        ratios.push(m / o);
+                        oracles.push(o);
+                    }
+                }
+                oracle.push(OracleCell {
+                    period,
+                    reward,
+                    agent,
+                    runs: ratios.len(),
+                    oracle_steps: stats::mean(&oracles),
+                    ratio: stats::mean(&ratios),
+                    ratio_ci: stats::stratified_bootstrap_ci(
+                        &[&ratios],
+                        |s| stats::mean(&s[0]),
+                        opts.bootstrap_resamples,
+                        opts.confidence,
+                        seed(),
+                    ),
+                });
+            }
+        }
+    }
     Aggregate {
         resamples: opts.bootstrap_resamples,
         confidence: opts.confidence,
         scores,
         improvement,
         profiles,
+        oracle,
     }
 }
 
@@ -289,6 +361,14 @@ fn fmt(x: Option<f64>, ci: Option<&ConfidenceInterval>) -> String {
 /// The score table's header and rows, shared by Markdown and HTML.
 const SCORE_HEADER: [&str; 6] = ["period", "reward", "agent", "runs", "mean [CI]", "IQM [CI]"];
 const IMPROVEMENT_HEADER: [&str; 4] = ["period", "reward", "comparison", "P(improvement) [CI]"];
+const ORACLE_HEADER: [&str; 6] = [
+    "period",
+    "reward",
+    "agent",
+    "runs",
+    "oracle's mean steps",
+    "steps / oracle [CI]",
+];
 
 impl Aggregate {
     fn score_rows(&self) -> Vec<Vec<String>> {
@@ -321,6 +401,29 @@ impl Aggregate {
             .collect()
     }
 
+    fn oracle_rows(&self) -> Vec<Vec<String>> {
+        self.oracle
+            .iter()
+            .filter(|c| c.runs > 0)
+            .map(|c| {
+                vec![
+                    c.period.label().to_string(),
+                    c.reward.as_str().to_string(),
+                    c.agent.label().to_string(),
+                    c.runs.to_string(),
+                    super::table::fmt_value(c.oracle_steps),
+                    fmt(c.ratio, c.ratio_ci.as_ref()),
+                ]
+            })
+            .collect()
+    }
+
+    const ORACLE_NOTE: &'static str =
+        "Against the kinematic oracle, the fewest steps any policy could take to each episode's \
+         goal under the per-joint clamp (logged per episode): per run, its mean steps over the \
+         period divided by the oracle's mean over the same episodes; 1 = as fast as possible. \
+         Mean over runs, percentile bootstrap CI over runs.";
+
     fn scores_note(&self) -> String {
         format!(
             "Score of a run: its mean steps per episode over the period (fewer is better). \
@@ -349,13 +452,22 @@ impl Aggregate {
             }
             t
         };
-        format!(
+        let mut s = format!(
             "## Interquartile mean and probability of improvement (Agarwal et al. 2021)\n\n{}\n\n{}\n{}\n\n{}",
             self.scores_note(),
             table(&SCORE_HEADER, self.score_rows()),
             Self::IMPROVEMENT_NOTE,
             table(&IMPROVEMENT_HEADER, self.improvement_rows()),
-        )
+        );
+        let rows = self.oracle_rows();
+        if !rows.is_empty() {
+            s.push_str(&format!(
+                "\n## Steps over the oracle's\n\n{}\n\n{}",
+                Self::ORACLE_NOTE,
+                table(&ORACLE_HEADER, rows)
+            ));
+        }
+        s
     }
 
     /// The same section for `index.html`.
@@ -377,13 +489,22 @@ impl Aggregate {
             t.push_str("</table>\n");
             t
         };
-        format!(
+        let mut s = format!(
             "<h2>Interquartile mean and probability of improvement</h2>\n<p>{}</p>\n{}<p>{}</p>\n{}",
             escape(&self.scores_note()),
             table(&SCORE_HEADER, self.score_rows()),
             escape(Self::IMPROVEMENT_NOTE),
             table(&IMPROVEMENT_HEADER, self.improvement_rows()),
-        )
+        );
+        let rows = self.oracle_rows();
+        if !rows.is_empty() {
+            s.push_str(&format!(
+                "<h2>Steps over the oracle's</h2>\n<p>{}</p>\n{}",
+                escape(Self::ORACLE_NOTE),
+                table(&ORACLE_HEADER, rows)
+            ));
+        }
+        s
     }
 }
 
@@ -449,7 +570,7 @@ mod tests {
 
     #[test]
     fn scores_and_improvements_match_the_hand_computed_values() {
-        let a = compute(&hand(), &opts());
+        let a = compute(&hand(), &[], &opts());
         let score = |reward: Option<RewardKind>, agent| {
             a.scores
                 .iter()
@@ -507,7 +628,7 @@ mod tests {
 
     #[test]
     fn a_profile_is_the_fraction_of_runs_below_each_threshold() {
-        let a = compute(&hand(), &opts());
+        let a = compute(&hand(), &[], &opts());
         let p = a
             .profiles
             .iter()
@@ -539,6 +660,7 @@ mod tests {
                 (RewardKind::Dense, AgentKind::Icac) => vec![5.0],
                 _ => vec![],
             }),
+            &[],
             &opts(),
         );
         let md = a.to_markdown();
@@ -552,5 +674,68 @@ mod tests {
             .unwrap();
         assert_eq!((both.probability, both.ci.is_none()), (None, true));
         assert_eq!(a.profiles.len(), 1);
+    }
+
+    fn run(agent: AgentKind, steps_oracle: &[(u64, Option<u64>)]) -> Run {
+        Run {
+            path: "x.mcap".into(),
+            agent,
+            reward: RewardKind::Sparse,
+            seed: 0,
+            config_hash: String::new(),
+            git_revision: String::new(),
+            episodes: steps_oracle
+                .iter()
+                .enumerate()
+                .map(|(i, &(steps, oracle_steps))| crate::log::EpisodeRecord {
+                    episode: i as u64,
+                    extrinsic_return: 0.0,
+                    steps,
+                    reached: true,
+                    mean_intrinsic: 0.0,
+                    itm_nodes: 0,
+                    final_distance: 0.0,
+                    oracle_steps,
+                    wall_time: 0.0,
+                })
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn steps_over_the_oracle_divide_each_runs_means() {
+        let runs = [
+            // Mean steps 6 over a mean oracle of 2: 3.
+            run(AgentKind::Icac, &[(4, Some(1)), (8, Some(3))]),
+            // 10 / 5: 2.
+            run(AgentKind::Icac, &[(10, Some(5)), (10, Some(5))]),
+            // A log without oracle values (from before it) is left out of the cell.
+            run(AgentKind::Icac, &[(10, None), (10, None)]),
+            run(AgentKind::Cacla, &[(10, Some(5)), (10, None)]),
+        ];
+        let a = compute(&hand(), &runs, &opts());
+        let cell = |agent| {
+            a.oracle
+                .iter()
+                .find(|c| {
+                    c.period == Period::LearningSpeed
+                        && c.reward == RewardKind::Sparse
+                        && c.agent == agent
+                })
+                .unwrap()
+        };
+        let icac = cell(AgentKind::Icac);
+        assert_eq!(
+            (icac.runs, icac.ratio, icac.oracle_steps),
+            (2, Some(2.5), Some(3.5))
+        );
+        let ci = icac.ratio_ci.unwrap();
+        assert_eq!((ci.low, ci.high), (2.0, 3.0));
+        assert_eq!(cell(AgentKind::Cacla).runs, 0);
+        assert!(a.to_markdown().contains("## Steps over the oracle's"));
+        // Without oracle values anywhere, the section is left out.
+        assert!(!compute(&hand(), &runs[2..3], &opts())
+            .to_markdown()
+            .contains("oracle"));
     }
 }

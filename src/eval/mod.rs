@@ -254,7 +254,7 @@ pub fn run_eval(
     let mut notes = Vec::new();
 
     let table = table::compute_table1(&loaded.runs, opts);
-    let aggregate = aggregate::compute(&table, opts);
+    let aggregate = aggregate::compute(&table, &loaded.runs, opts);
     let markdown = format!("{}\n{}", table.to_markdown(), aggregate.to_markdown());
     write_output(out_dir, "table1.md", markdown.as_bytes(), &mut files)?;
     write_output(out_dir, "table1.csv", table.to_csv().as_bytes(), &mut files)?;

@@ -86,12 +86,16 @@ pub struct EpisodeRecord {
     pub itm_nodes: u64,
     /// Final tip-to-goal distance, metres.
     pub final_distance: f64,
+    /// The fewest steps any policy could have taken to this episode's goal (the kinematic
+    /// oracle, `sim::oracle`); `None` beyond the step limit, and in logs from before it.
+    #[serde(default)]
+    pub oracle_steps: Option<u64>,
     /// Wall-clock seconds since the run started, at the end of the episode.
     pub wall_time: f64,
 }
 
 /// JSON schema of [`EpisodeRecord`].
-pub const EPISODE_SCHEMA: &str = r#"{"title":"sfa_icac.Episode","type":"object","properties":{"episode":{"type":"integer","minimum":0},"extrinsic_return":{"type":"number"},"steps":{"type":"integer","minimum":0},"reached":{"type":"boolean"},"mean_intrinsic":{"type":"number"},"itm_nodes":{"type":"integer","minimum":0},"final_distance":{"type":"number","description":"metres"},"wall_time":{"type":"number","description":"seconds since the run started"}}}"#;
+pub const EPISODE_SCHEMA: &str = r#"{"title":"sfa_icac.Episode","type":"object","properties":{"episode":{"type":"integer","minimum":0},"extrinsic_return":{"type":"number"},"steps":{"type":"integer","minimum":0},"reached":{"type":"boolean"},"mean_intrinsic":{"type":"number"},"itm_nodes":{"type":"integer","minimum":0},"final_distance":{"type":"number","description":"metres"},"oracle_steps":{"type":["integer","null"],"minimum":1,"description":"fewest steps any policy could take to the goal"},"wall_time":{"type":"number","description":"seconds since the run started"}}}"#;
 
 /// One agent step of `train-agent` (topic `/step`).
 #[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]

@@ -7,6 +7,7 @@
 
 pub mod arm;
 pub mod kinematics;
+pub mod oracle;
 
 pub use arm::{Arm, SimError, StepOutcome};
 pub use kinematics::{arm_pose, distance, tip_position, ArmGeometry, ArmPose, LinkBox};

@@ -13,6 +13,7 @@ pub(super) struct Episode {
     pub(super) itm_nodes: u64,
     pub(super) reached: bool,
     pub(super) final_distance: f32,
+    pub(super) oracle_steps: Option<u32>,
 }
 
 impl Episode {
@@ -25,6 +26,7 @@ impl Episode {
             mean_intrinsic: self.intrinsic_sum / self.steps.max(1) as f64,
             itm_nodes: self.itm_nodes,
             final_distance: f64::from(self.final_distance),
+            oracle_steps: self.oracle_steps.map(u64::from),
             wall_time,
         }
     }

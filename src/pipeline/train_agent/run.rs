@@ -380,7 +380,10 @@ impl<'a> Run<'a> {
                     self.goal = self.goal_input.apply(self.env.reset()?);
                     self.costs.physics += t0.elapsed();
                     self.log_frames = self.episode % cfg.agent.log_frames_every as u64 == 0;
-                    self.ep = Episode::default();
+                    self.ep = Episode {
+                        oracle_steps: self.env.oracle_steps(),
+                        ..Episode::default()
+                    };
                     self.pending = Pending::Reset;
                     self.phase = Phase::Train;
                     return Ok(features.then(|| Need::new(cfg, self.env.joints(), true)));
@@ -402,7 +405,10 @@ impl<'a> Run<'a> {
                         return Ok(None);
                     }
                     self.goal = self.goal_input.apply(self.env.reset()?);
-                    self.ep = Episode::default();
+                    self.ep = Episode {
+                        oracle_steps: self.env.oracle_steps(),
+                        ..Episode::default()
+                    };
                     self.pending = Pending::Reset;
                     self.phase = Phase::Test(k);
                     return Ok(features.then(|| Need::new(cfg, self.env.joints(), true)));
