@@ -19,11 +19,11 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$(pwd)
 
+bash scripts/setup.sh >/dev/null  # the pinned toolchain; the render tests need lavapipe
 if ! command -v cargo-mutants >/dev/null 2>&1; then
   echo "mutants: installing cargo-mutants (once) ..."
   cargo install --locked cargo-mutants@27.1.0
 fi
-bash scripts/setup.sh >/dev/null  # the render tests need lavapipe
 export NODEVICE_SELECT=1
 export CARGO_TARGET_DIR="${MUTANTS_TARGET_DIR:-$root/target/mutants-build}"
 # No debug info: less to compile and link for every mutant.

@@ -14,6 +14,24 @@ if ! command -v cargo >/dev/null 2>&1; then
   exit 1
 fi
 
+# rust-toolchain.toml pins the version CI uses. When the installed toolchain is that version
+# under another name (rustup's "stable"), link it under the pinned name, so that rustup needs
+# no download (CI machines reach no toolchain server). Run outside the repository, where the
+# pin does not apply.
+pin=$(sed -n 's/^channel *= *"\([^"]*\)".*/\1/p' "$(dirname "$0")/../rust-toolchain.toml" 2>/dev/null || true)
+if [ -n "$pin" ] && command -v rustup >/dev/null 2>&1; then
+  if ! (cd / && rustup toolchain list) | grep -q "^$pin-"; then
+    have=$(cd / && rustc --version | awk '{print $2}')
+    host=$(cd / && rustc -vV | sed -n 's/^host: //p')
+    if [ "$have" = "$pin" ]; then
+      ln -s "$(cd / && rustc --print sysroot)" "${RUSTUP_HOME:-$HOME/.rustup}/toolchains/$pin-$host"
+      echo "setup: linked the installed Rust $have as the pinned toolchain $pin"
+    else
+      echo "setup: rust-toolchain.toml pins Rust $pin, this machine's default is $have: rustup will fetch $pin" >&2
+    fi
+  fi
+fi
+
 missing=()
 if ! { ls /usr/share/vulkan/icd.d/lvp_icd*.json >/dev/null 2>&1 && ldconfig -p | grep -q libvulkan.so.1; }; then
   missing+=(mesa-vulkan-drivers)
