@@ -261,3 +261,65 @@ fn the_map_never_grows_beyond_max_nodes() {
     assert_eq!(itm.len(), 3, "the cap is reached");
     assert!(grew >= 3);
 }
+
+#[test]
+fn an_edge_is_dropped_only_strictly_inside_the_thales_sphere() {
+    // n = (0, 0), m = (2, 0), s = (1, 1): (w_n - w_s).(w_m - w_s) = 0, s on the sphere over
+    // n and m: the edge n - m stays (the rule drops it only strictly inside).
+    let mut itm: Itm<()> = Itm::new(2, &config(1.0, 0.0)).unwrap();
+    let n = itm.add_node(&[0.0, 0.0], ());
+    let s = itm.add_node(&[1.0, 1.0], ());
+    let m = itm.add_node(&[2.0, 0.0], ());
+    itm.connect(n, m);
+    let step = itm.update(&[0.1, 0.2], || (), |_| ());
+    assert_eq!((step.winner, step.second), (n, Some(s)));
+    assert!(itm.neighbours(n).contains(&m), "{:?}", itm.neighbours(n));
+    assert!(itm.contains(m));
+    // Just inside (s lower): dropped, and the isolated m goes with it.
+    let mut itm: Itm<()> = Itm::new(2, &config(1.0, 0.0)).unwrap();
+    let n = itm.add_node(&[0.0, 0.0], ());
+    itm.add_node(&[1.0, 0.9], ());
+    let m = itm.add_node(&[2.0, 0.0], ());
+    itm.connect(n, m);
+    let step = itm.update(&[0.1, 0.2], || (), |_| ());
+    assert!(!itm.contains(m));
+    assert_eq!(step.removed, 1);
+}
+
+#[test]
+fn a_node_is_inserted_only_strictly_outside_the_sphere_over_winner_and_second() {
+    // x = (1, 1) on the circle over n = (0, 0) and s = (2, 0): (w_n - x).(w_s - x) = 0, and
+    // |x - w_n| = 1.41 > e_max = 1. Equidistant, n wins (the lower id); on the sphere is not
+    // outside it: no node.
+    let mut itm: Itm<()> = Itm::new(2, &config(1.0, 0.0)).unwrap();
+    let n = itm.add_node(&[0.0, 0.0], ());
+    let s = itm.add_node(&[2.0, 0.0], ());
+    let step = itm.update(&[1.0, 1.0], || (), |_| ());
+    assert_eq!(
+        (step.winner, step.second, step.inserted),
+        (n, Some(s), None)
+    );
+    assert_eq!(itm.len(), 2);
+    // A little further out: a node at x.
+    let step = itm.update(&[1.0, 1.1], || (), |_| ());
+    assert!(step.inserted.is_some());
+    assert_eq!(itm.len(), 3);
+}
+
+#[test]
+fn the_second_is_removed_only_strictly_closer_than_half_e_max() {
+    // |w_n - w_s| = 0.5 = e_max / 2 exactly: kept.
+    let mut itm: Itm<()> = Itm::new(1, &config(1.0, 0.0)).unwrap();
+    let a = itm.add_node(&[0.0], ());
+    let b = itm.add_node(&[0.5], ());
+    let step = itm.update(&[-0.1], || (), |_| ());
+    assert_eq!((step.winner, step.second, step.removed), (a, Some(b), 0));
+    assert!(itm.contains(b));
+    // 0.25 apart, well inside: removed, and the step counts it.
+    let mut itm: Itm<()> = Itm::new(1, &config(1.0, 0.0)).unwrap();
+    itm.add_node(&[0.0], ());
+    let b = itm.add_node(&[0.25], ());
+    let step = itm.update(&[-0.1], || (), |_| ());
+    assert_eq!(step.removed, 1);
+    assert!(!itm.contains(b));
+}

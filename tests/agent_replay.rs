@@ -138,3 +138,63 @@ fn a_buffer_is_empty_until_a_push_and_takes_intrinsic_rewards_only_while_empty()
     let e = late.enable_intrinsic().unwrap_err().to_string();
     assert!(e.contains("1 transitions already stored"), "{e}");
 }
+
+#[test]
+fn every_field_of_a_transition_survives_the_wrap_around_at_any_width() {
+    // Three observation and two action columns: offsets like 2 * obs_dim and 2 + obs_dim
+    // differ (they coincide at the other tests' width of 2).
+    let (d, a, cap) = (3, 2, 4);
+    let mut buf = ReplayBuffer::new(d, a, cap).unwrap();
+    buf.enable_intrinsic().unwrap();
+    let t = |i: usize| {
+        let v = i as f32;
+        (
+            [v, v + 0.1, v + 0.2],
+            [-v, -v - 0.5],
+            [v + 1.0, v + 1.1, v + 1.2],
+            10.0 + v,
+            i % 2 == 1,
+            100.0 + v,
+        )
+    };
+    for i in 0..11 {
+        let (obs, action, next_obs, reward, terminal, r_int) = t(i);
+        buf.push_with_intrinsic(
+            &Transition {
+                obs: &obs,
+                action: &action,
+                reward,
+                next_obs: &next_obs,
+                terminal,
+            },
+            r_int,
+        )
+        .unwrap();
+        // After every push, each kept transition reads back whole, oldest first.
+        let kept = (i + 1).min(cap);
+        assert_eq!(buf.len(), kept);
+        for k in 0..kept {
+            let (obs, action, next_obs, reward, terminal, r_int) = t(i + 1 - kept + k);
+            let s = buf.get(k).unwrap();
+            assert_eq!(
+                (
+                    s.obs,
+                    s.action,
+                    s.next_obs,
+                    s.reward,
+                    s.terminal,
+                    s.intrinsic
+                ),
+                (
+                    &obs[..],
+                    &action[..],
+                    &next_obs[..],
+                    reward,
+                    terminal,
+                    r_int
+                ),
+                "after push {i}, slot {k}"
+            );
+        }
+    }
+}
