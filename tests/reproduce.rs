@@ -400,3 +400,46 @@ fn plan_without_config_is_the_built_in_quick_experiment() {
     );
     assert!(lines[3].contains("--config configs/quick.toml"), "{text}");
 }
+
+#[test]
+fn until_sfa_stops_after_the_model_and_a_full_reproduce_goes_on_from_there() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("runs");
+    let first = run_ok(
+        bin()
+            .args(["reproduce", "--until", "sfa", "--config"])
+            .arg(smoke_path())
+            .arg("--out")
+            .arg(&out),
+    );
+    assert!(
+        first.contains("stopped after train-sfa (--until)"),
+        "{first}"
+    );
+    assert!(out.join("sfa.model").exists());
+    assert!(!out.join("agents").exists() && !out.join("report").exists());
+    let model = std::fs::metadata(out.join("sfa.model"))
+        .unwrap()
+        .modified()
+        .unwrap();
+    // Again with --until sfa: nothing to do.
+    let again = run_ok(
+        bin()
+            .args(["reproduce", "--until", "sfa", "--config"])
+            .arg(smoke_path())
+            .arg("--out")
+            .arg(&out),
+    );
+    assert!(line_of(&again, "train-sfa").contains("skipped"), "{again}");
+    // The whole experiment keeps the model and makes the rest.
+    let full = reproduce(&smoke_path(), &out);
+    assert!(line_of(&full, "train-sfa").contains("skipped"), "{full}");
+    assert!(line_of(&full, "eval").starts_with("eval: ran"), "{full}");
+    assert_eq!(
+        std::fs::metadata(out.join("sfa.model"))
+            .unwrap()
+            .modified()
+            .unwrap(),
+        model
+    );
+}
