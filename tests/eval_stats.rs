@@ -360,13 +360,36 @@ fn probability_below_counts_pairs_with_ties_half() {
 }
 
 #[test]
-fn a_stratified_bootstrap_of_one_stratum_is_the_plain_bootstrap() {
-    // The same generator, the same draws: one stratum gives bootstrap_mean_ci's interval.
+fn the_bootstrap_ci_is_the_quantiles_of_resampled_means_recomputed() {
+    // Resample by hand with the same generator: n draws per resample, the mean of each, the
+    // (1 - level) / 2 and (1 + level) / 2 quantiles of the sorted means.
+    use rand::{Rng, SeedableRng};
     let v = [3.0, 9.0, 1.0, 7.0, 4.0, 12.0, 5.0];
     for (level, seed) in [(0.95, 1), (0.8, 77)] {
-        let plain = bootstrap_mean_ci(&v, 2000, level, seed).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut means: Vec<f64> = (0..2000)
+            .map(|_| {
+                (0..v.len())
+                    .map(|_| v[rng.random_range(0..v.len())])
+                    .sum::<f64>()
+                    / 7.0
+            })
+            .collect();
+        means.sort_by(f64::total_cmp);
+        let alpha = (1.0 - level) / 2.0;
+        let ci = bootstrap_mean_ci(&v, 2000, level, seed).unwrap();
+        assert_eq!(
+            ci.low,
+            quantile_sorted(&means, alpha).unwrap(),
+            "level {level}"
+        );
+        assert_eq!(
+            ci.high,
+            quantile_sorted(&means, 1.0 - alpha).unwrap(),
+            "level {level}"
+        );
         let strat = stratified_bootstrap_ci(&[&v], |s| mean(&s[0]), 2000, level, seed).unwrap();
-        assert_eq!(plain, strat, "level {level}");
+        assert_eq!(ci, strat);
     }
 }
 

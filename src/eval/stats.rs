@@ -102,32 +102,8 @@ pub fn bootstrap_mean_ci(
     level: f64,
     seed: u64,
 ) -> Option<ConfidenceInterval> {
-    match values.len() {
-        0 => None,
-        1 => Some(ConfidenceInterval {
-            low: values[0],
-            high: values[0],
-            degenerate: true,
-        }),
-        n => {
-            let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            let mut means = Vec::with_capacity(resamples.max(1));
-            for _ in 0..resamples.max(1) {
-                let mut s = 0.0;
-                for _ in 0..n {
-                    s += values[rng.random_range(0..n)];
-                }
-                means.push(s / n as f64);
-            }
-            means.sort_by(f64::total_cmp);
-            let alpha = (1.0 - level) / 2.0;
-            Some(ConfidenceInterval {
-                low: quantile_sorted(&means, alpha)?,
-                high: quantile_sorted(&means, 1.0 - alpha)?,
-                degenerate: false,
-            })
-        }
-    }
+    // One stratum: the same draws, in the same order, as a plain bootstrap.
+    stratified_bootstrap_ci(&[values], |s| mean(&s[0]), resamples, level, seed)
 }
 
 /// The result of Welch's unequal-variance t-test.
