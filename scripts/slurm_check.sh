@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The cluster path, checked on a real single-node Slurm on this machine (needs root):
 #
-#   sudo bash scripts/slurm_check.sh          # ~15 min on 2 cores
+#   sudo bash scripts/slurm_check.sh          # ~4 min on an idle 2-core machine
 #
 # 1. Installs slurm-wlm and munge if they are missing (Debian's packages), starts munged,
 #    slurmctld and slurmd (one node with this machine's cores; no systemd, no slurmdbd), with
