@@ -34,6 +34,7 @@ fn reaches(
     half: [f64; 3],
     goal: [f32; 3],
     radius: f64,
+    max_boxes: usize,
 ) -> Option<[f32; 3]> {
     let reach = f64::from(geom.upper_arm_length + geom.forearm_length);
     let speed = [reach, reach, f64::from(geom.forearm_length)];
@@ -41,7 +42,7 @@ fn reaches(
     let mut seen = 0;
     while let Some((c, h)) = stack.pop() {
         seen += 1;
-        if seen > MAX_BOXES {
+        if seen > max_boxes {
             return None;
         }
         let q = c.map(|v| v as f32);
@@ -104,9 +105,29 @@ pub fn oracle_steps(
             .unzip();
         let center = [0, 1, 2].map(|k| (lo[k] + hi[k]) / 2.0);
         let half = [0, 1, 2].map(|k| (hi[k] - lo[k]) / 2.0);
-        if let Some(q) = reaches(geom, center, half, goal, f64::from(radius)) {
+        if let Some(q) = reaches(geom, center, half, goal, f64::from(radius), MAX_BOXES) {
             return Some((n as u32, q));
         }
     }
     None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_box_cap_stops_a_search_but_not_one_that_ends_at_the_first_box() {
+        let g = ArmGeometry::default();
+        let q = [0.3f32, 0.5, -0.4];
+        let goal = tip_position(&g, q);
+        let c = q.map(f64::from);
+        // The first box's centre is the answer: found within a cap of one box.
+        assert!(reaches(&g, c, [0.2; 3], goal, 0.01, 1).is_some());
+        // The centre is off, so the box must be split: a cap of one box gives up, a larger
+        // one finds it.
+        let off = [c[0] + 0.15, c[1] - 0.15, c[2] + 0.15];
+        assert!(reaches(&g, off, [0.2; 3], goal, 0.01, 1).is_none());
+        assert!(reaches(&g, off, [0.2; 3], goal, 0.01, MAX_BOXES).is_some());
+    }
 }
