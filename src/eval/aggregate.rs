@@ -141,12 +141,16 @@ pub fn compute(table: &Table1, runs: &[Run], opts: &EvalOptions) -> Aggregate {
     for period in Period::ALL {
         for reward in rows {
             for agent in AgentKind::ALL {
+                // "Both" needs runs in both settings: a pool of one setting is not "both".
                 let strata: Vec<&[f64]> = settings(reward)
                     .into_iter()
                     .map(|r| scores_of(period, r, agent))
-                    .filter(|s| !s.is_empty())
                     .collect();
-                let pooled: Vec<f64> = strata.iter().flat_map(|s| s.iter().copied()).collect();
+                let pooled: Vec<f64> = if strata.iter().any(|s| s.is_empty()) {
+                    Vec::new()
+                } else {
+                    strata.concat()
+                };
                 let flat = |s: &[Vec<f64>]| s.concat();
                 scores.push(ScoreCell {
                     period,
@@ -172,14 +176,13 @@ pub fn compute(table: &Table1, runs: &[Run], opts: &EvalOptions) -> Aggregate {
                 });
             }
             for (better, than) in COMPARISONS {
-                // Strata in pairs: (better's runs, than's runs) per setting with runs of both.
-                let mut strata: Vec<&[f64]> = Vec::new();
-                for r in settings(reward) {
-                    let (x, y) = (scores_of(period, r, better), scores_of(period, r, than));
-                    if !x.is_empty() && !y.is_empty() {
-                        strata.extend([x, y]);
-                    }
-                }
+                // Strata in pairs, (better's runs, than's runs) per setting; a setting without
+                // runs of either leaves the row empty (`probability_below` and the bootstrap
+                // give none).
+                let strata: Vec<&[f64]> = settings(reward)
+                    .into_iter()
+                    .flat_map(|r| [scores_of(period, r, better), scores_of(period, r, than)])
+                    .collect();
                 // rliable: the probability per task, then the mean over tasks.
                 let poi = |s: &[Vec<f64>]| {
                     let per_task: Option<Vec<f64>> = s
@@ -290,8 +293,9 @@ pub fn compute(table: &Table1, runs: &[Run], opts: &EvalOptions) -> Aggregate {
     }
 }
 
-/// One performance profile with a pointwise percentile bootstrap band (the runs resampled with
-/// replacement, the same resample for every threshold).
+/// One performance profile with a pointwise percentile bootstrap band: at each threshold, the
+/// CI of the fraction of runs below it, the runs resampled with replacement
+/// ([`stats::stratified_bootstrap_ci`] with one stratum).
 fn profile(
     reward: RewardKind,
     agent: AgentKind,
@@ -300,39 +304,23 @@ fn profile(
     opts: &EvalOptions,
     seed: u64,
 ) -> Profile {
-    use rand::{Rng, SeedableRng};
-    let fraction_below = |v: &[f64]| -> Vec<f64> {
-        (0..=top)
-            .map(|tau| v.iter().filter(|&&x| x < tau as f64).count() as f64 / v.len() as f64)
-            .collect()
+    let below = |v: &[f64], tau: usize| {
+        v.iter().filter(|&&x| x < tau as f64).count() as f64 / v.len() as f64
     };
-    let fraction = fraction_below(runs);
-    let (low, high) = if runs.len() < 2 {
-        (fraction.clone(), fraction.clone())
-    } else {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        let b = opts.bootstrap_resamples.max(1);
-        let mut at: Vec<Vec<f64>> = vec![Vec::with_capacity(b); top + 1];
-        let mut sample = vec![0.0; runs.len()];
-        for _ in 0..b {
-            for s in sample.iter_mut() {
-                *s = runs[rng.random_range(0..runs.len())];
-            }
-            for (tau, f) in fraction_below(&sample).into_iter().enumerate() {
-                at[tau].push(f);
-            }
-        }
-        let alpha = (1.0 - opts.confidence) / 2.0;
-        at.iter_mut()
-            .map(|v| {
-                v.sort_by(f64::total_cmp);
-                (
-                    stats::quantile_sorted(v, alpha).unwrap_or(f64::NAN),
-                    stats::quantile_sorted(v, 1.0 - alpha).unwrap_or(f64::NAN),
-                )
-            })
-            .unzip()
-    };
+    let fraction: Vec<f64> = (0..=top).map(|tau| below(runs, tau)).collect();
+    let (low, high) = (0..=top)
+        .map(|tau| {
+            stats::stratified_bootstrap_ci(
+                &[runs],
+                |s| Some(below(&s[0], tau)),
+                opts.bootstrap_resamples,
+                opts.confidence,
+                // A stream per threshold, apart from every other profile's.
+                seed.wrapping_mul(1 << 20).wrapping_add(tau as u64),
+            )
+            .map_or((f64::NAN, f64::NAN), |c| (c.low, c.high))
+        })
+        .unzip();
     Profile {
         reward,
         agent,
@@ -651,6 +639,68 @@ mod tests {
         assert_eq!((p.low[100], p.high[100]), (1.0, 1.0));
         assert!(p.low[25] < 0.5 && p.high[25] > 0.5);
         assert_eq!(a.profiles.len(), 6);
+        // Two runs (Random: 150, 200) get a real band too: between them a resample holds
+        // none, one or both of them below tau.
+        let r = a
+            .profiles
+            .iter()
+            .find(|p| p.reward == RewardKind::Dense && p.agent == AgentKind::Random)
+            .unwrap();
+        assert_eq!((r.fraction[175], r.low[175], r.high[175]), (0.5, 0.0, 1.0));
+        // The thresholds run to the largest final score, not the learning-speed ones.
+        let t = table(|_, period, _| match period {
+            Period::LearningSpeed => vec![500.0, 10.0],
+            Period::FinalPerformance => vec![40.0, 10.0],
+        });
+        let b = compute(&t, &[], &opts());
+        assert!(b.profiles.iter().all(|p| p.fraction.len() == 42));
+    }
+
+    #[test]
+    fn both_settings_need_runs_in_each_and_rows_name_their_setting() {
+        // CACLA has no sparse runs: its "both" rows are empty, its dense rows are not.
+        let t = table(|reward, _, agent| match (reward, agent) {
+            (RewardKind::Sparse, AgentKind::Cacla) => vec![],
+            _ => vec![10.0, 20.0, 30.0],
+        });
+        let a = compute(&t, &[], &opts());
+        let score = |reward: Option<RewardKind>| {
+            a.scores
+                .iter()
+                .find(|c| {
+                    c.period == Period::FinalPerformance
+                        && c.reward == reward
+                        && c.agent == AgentKind::Cacla
+                })
+                .unwrap()
+        };
+        assert_eq!((score(None).runs, score(None).iqm), (0, None));
+        assert_eq!(score(Some(RewardKind::Dense)).runs, 3);
+        let poi = |reward: Option<RewardKind>| {
+            a.improvement
+                .iter()
+                .find(|c| {
+                    c.period == Period::FinalPerformance
+                        && c.reward == reward
+                        && c.better == AgentKind::Icac
+                        && c.than == AgentKind::Cacla
+                })
+                .unwrap()
+        };
+        assert_eq!(
+            (poi(None).probability, poi(None).ci.is_none()),
+            (None, true)
+        );
+        assert_eq!(poi(Some(RewardKind::Dense)).probability, Some(0.5));
+        let md = a.to_markdown();
+        for row in [
+            "| final performance | dense | CACLA | 3 |",
+            "| final performance | sparse | ICAC | 3 |",
+            "| final performance | both (stratified) | ICAC | 6 |",
+            "| final performance | dense | ICAC vs CACLA | 0.50 ",
+        ] {
+            assert!(md.contains(row), "{row} not in\n{md}");
+        }
     }
 
     #[test]
