@@ -693,6 +693,9 @@ mod tests {
         );
         assert_eq!(poi(Some(RewardKind::Dense)).probability, Some(0.5));
         let md = a.to_markdown();
+        // A value that is not a number (a run whose mean could not be taken) reads n/a.
+        assert_eq!(fmt(Some(f64::NAN), None), "n/a");
+        assert_eq!(fmt(Some(2.0), None), "2.00 n/a");
         for row in [
             "| final performance | dense | CACLA | 3 |",
             "| final performance | sparse | ICAC | 3 |",
