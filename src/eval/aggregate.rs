@@ -693,6 +693,14 @@ mod tests {
         );
         assert_eq!(poi(Some(RewardKind::Dense)).probability, Some(0.5));
         let md = a.to_markdown();
+        // Each table says how it was made.
+        assert!(
+            md.contains("95% stratified percentile bootstrap CIs, 2000 resamples"),
+            "{md}"
+        );
+        assert!(a
+            .to_html()
+            .contains("95% stratified percentile bootstrap CIs, 2000 resamples"));
         // A value that is not a number (a run whose mean could not be taken) reads n/a.
         assert_eq!(fmt(Some(f64::NAN), None), "n/a");
         assert_eq!(fmt(Some(2.0), None), "2.00 n/a");
@@ -786,9 +794,10 @@ mod tests {
         assert_eq!((ci.low, ci.high), (2.0, 3.0));
         assert_eq!(cell(AgentKind::Cacla).runs, 0);
         assert!(a.to_markdown().contains("## Steps over the oracle's"));
+        assert!(a.to_html().contains("<h2>Steps over the oracle's</h2>"));
         // Without oracle values anywhere, the section is left out.
-        assert!(!compute(&hand(), &runs[2..3], &opts())
-            .to_markdown()
-            .contains("oracle"));
+        let none = compute(&hand(), &runs[2..3], &opts());
+        assert!(!none.to_markdown().contains("oracle"));
+        assert!(!none.to_html().contains("oracle"));
     }
 }
