@@ -74,3 +74,41 @@ fn restore_continues_the_goal_and_start_pose_streams() {
     assert!(got.iter().all(|(_, q)| q.iter().any(|v| v.abs() > 1e-3)));
     assert_ne!(got[0].1, got[1].1);
 }
+
+#[test]
+fn the_oracle_of_an_episode_is_a_number_of_steps_in_which_the_goal_can_be_reached() {
+    // Random starts and goals; the oracle's n steps of the largest move reach the goal (a
+    // policy exists), and its answer is the library oracle's on this episode's start and goal.
+    let mut cfg = Config::default();
+    cfg.task.start = StartPose::Random;
+    let mut env = ReachEnv::new(&cfg, RewardKind::Sparse, 7).unwrap();
+    for _ in 0..5 {
+        env.reset().unwrap();
+        let start = env.joints();
+        let n = env.oracle_steps().expect("a goal is always reachable");
+        let (m, q) = sfa_icac::sim::oracle::oracle_steps(
+            &cfg.arm,
+            start,
+            env.goal(),
+            cfg.task.goal_radius,
+            cfg.task.max_action_deg.to_radians(),
+            cfg.task.max_steps,
+        )
+        .unwrap();
+        assert!(n >= 1 && (n as usize) <= cfg.task.max_steps);
+        // Within a hundredth of a degree of the start (the motors' settling), the same answer.
+        assert!((m as i64 - n as i64).abs() <= 1, "{m} vs {n}");
+        // Drive the arm there in n equal moves: it reaches the goal.
+        let step =
+            [0, 1, 2].map(|k| (q[k] - start[k]) / n as f32 / cfg.task.max_action_deg.to_radians());
+        let mut reached = false;
+        for _ in 0..n {
+            reached = env.step(&step).unwrap().reached;
+        }
+        assert!(
+            reached || env.distance() <= cfg.task.goal_radius + 0.01,
+            "{}",
+            env.distance()
+        );
+    }
+}
