@@ -15,7 +15,7 @@ name=$(basename "$CONFIG" .toml)
 OUT=${2:-runs/$name}
 [ -f "$CONFIG" ] || { echo "run.sh: config $CONFIG: no such file" >&2; exit 2; }
 bash scripts/setup.sh
-echo "run.sh: building the release binary (the first build takes ~10 min on 2 cores) ..."
+echo "run.sh: building the release binary (the first build took 3.5 min on 2 cores, plus the crates' download) ..."
 cargo build --release
 B=target/release/sfa-icac
 echo "run.sh: $B reproduce --config $CONFIG --out $OUT"
