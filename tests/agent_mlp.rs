@@ -314,6 +314,7 @@ fn minibatch_passes_are_bit_for_bit_the_plain_loops() {
         (&[5, 4, 2][..], 16),
         (&[5, 4, 2][..], 15),
         (&[3, 17, 1][..], 1),
+        (&[8, 16, 8][..], 24),
     ] {
         let mut net = Mlp::new(sizes, &mut rng).unwrap();
         // Biases start at 0: random ones, so that where a sum starts matters.

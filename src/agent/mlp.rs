@@ -113,6 +113,55 @@ pub(crate) fn dot(a: &[f32], b: &[f32]) -> f32 {
     ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
 }
 
+/// Four dot products of `a` with each of `b`, side by side; each is bit for bit [`dot`]'s (the
+/// same 8 accumulators, the same tail and the same final sum), only the chains overlap. (Four
+/// named accumulators: an array of them was kept on the stack, not in registers.)
+#[inline(always)]
+fn dots(a: &[f32], b: [&[f32]; 4]) -> [f32; 4] {
+    let n = a.len();
+    assert!(b.iter().all(|r| r.len() == n), "dot product widths");
+    let full = n - n % 8;
+    let (mut s0, mut s1, mut s2, mut s3) = ([0.0f32; 8], [0.0f32; 8], [0.0f32; 8], [0.0f32; 8]);
+    for c in (0..full).step_by(8) {
+        let x: &[f32; 8] = a[c..c + 8].try_into().expect("8 floats");
+        let y0: &[f32; 8] = b[0][c..c + 8].try_into().expect("8 floats");
+        let y1: &[f32; 8] = b[1][c..c + 8].try_into().expect("8 floats");
+        let y2: &[f32; 8] = b[2][c..c + 8].try_into().expect("8 floats");
+        let y3: &[f32; 8] = b[3][c..c + 8].try_into().expect("8 floats");
+        for k in 0..8 {
+            s0[k] += x[k] * y0[k];
+            s1[k] += x[k] * y1[k];
+            s2[k] += x[k] * y2[k];
+            s3[k] += x[k] * y3[k];
+        }
+    }
+    let acc = [s0, s1, s2, s3];
+    std::array::from_fn(|m| {
+        let mut tail = 0.0;
+        for (x, y) in a[full..].iter().zip(&b[m][full..]) {
+            tail += x * y;
+        }
+        let s = &acc[m];
+        ((s[0] + s[4]) + (s[1] + s[5])) + ((s[2] + s[6]) + (s[3] + s[7])) + tail
+    })
+}
+
+/// The sums of `M` consecutive rows of `len` floats, each in row order from -0.0 (bit for bit
+/// `iter().sum()`), side by side so that the `M` chains of additions overlap.
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // one sample of every row per step: the chains interleave
+fn sums<const M: usize>(rows: &[f32], len: usize) -> [f32; M] {
+    assert_eq!(rows.len(), M * len, "rows of the sums");
+    let r: [&[f32]; M] = std::array::from_fn(|m| &rows[m * len..(m + 1) * len]);
+    let mut acc = [-0.0f32; M];
+    for b in 0..len {
+        for m in 0..M {
+            acc[m] += r[m][b];
+        }
+    }
+    acc
+}
+
 /// `y += a * x`.
 #[inline(always)]
 fn axpy(a: f32, x: &[f32], y: &mut [f32]) {
@@ -476,12 +525,17 @@ impl Mlp {
 /// Samples per register block of the minibatch kernels (one AVX-512 register of f32).
 const LANES: usize = 16;
 
+/// Samples per block of the forward kernel: two AVX-512 registers per output, so that a block
+/// of 4 outputs has 8 independent chains of additions in flight.
+const FORWARD_SAMPLES: usize = 2 * LANES;
+
 /// One layer of [`Mlp::forward_batch`]: `out[j, :] = b_j + sum_i W_ji input[i, :]` over a
 /// feature-major batch (`input`: `n_in` rows of `batch`), then tanh when `hidden`.
 ///
-/// Blocks of 4 outputs x 16 samples stay in registers while the inputs stream past, one load of
-/// each input row per block. Each output is still `b_j`, then `+ W_j0 a_0`, `+ W_j1 a_1`, ... in
-/// that order, whatever the blocking, so the bits are those of the plain loop.
+/// Blocks of 4 outputs x 32 samples stay in registers while the inputs stream past, one load of
+/// each input row per block, and get their tanh before they are stored. Each output is still
+/// `b_j`, then `+ W_j0 a_0`, `+ W_j1 a_1`, ... in that order, whatever the blocking, so the bits
+/// are those of the plain loop.
 ///
 /// Compiled three times, for AVX-512, AVX2 and the baseline, and chosen at run time by the
 /// CPU (the `multiversion` crate): only the vector width differs. Every sum is written out in
@@ -504,13 +558,10 @@ fn layer_forward_batch(
         let rows = &mut out[j * batch..(j + jn) * batch];
         let wb = &w[j * n_in..(j + jn) * n_in];
         match jn {
-            4 => forward_block::<4>(wb, &b[j..j + 4], input, rows, n_in, batch),
-            _ => forward_block::<1>(wb, &b[j..j + 1], input, rows, n_in, batch),
+            4 => forward_block::<4>(wb, &b[j..j + 4], input, rows, n_in, batch, hidden),
+            _ => forward_block::<1>(wb, &b[j..j + 1], input, rows, n_in, batch, hidden),
         }
         j += jn;
-    }
-    if hidden {
-        tanh_slice(out);
     }
 }
 
@@ -523,37 +574,40 @@ fn forward_block<const J: usize>(
     out: &mut [f32],
     n_in: usize,
     batch: usize,
+    hidden: bool,
 ) {
-    let full = batch - batch % LANES;
-    for c in (0..full).step_by(LANES) {
-        let mut acc = [[0f32; LANES]; J];
+    const S: usize = FORWARD_SAMPLES;
+    assert_eq!(input.len(), n_in * batch, "forward input rows");
+    let full = batch - batch % S;
+    for c in (0..full).step_by(S) {
+        let mut acc = [[0f32; S]; J];
         for (r, &bj) in acc.iter_mut().zip(b) {
-            *r = [bj; LANES];
+            *r = [bj; S];
         }
-        for i in 0..n_in {
-            let x: &[f32; LANES] = input[i * batch + c..i * batch + c + LANES]
-                .try_into()
-                .expect("LANES samples");
+        for (i, row) in input.chunks_exact(batch).enumerate() {
+            let x: &[f32; S] = row[c..c + S].try_into().expect("S samples");
             for (jj, r) in acc.iter_mut().enumerate() {
                 let wji = w[jj * n_in + i];
-                for k in 0..LANES {
+                for k in 0..S {
                     r[k] += wji * x[k];
                 }
             }
         }
-        for (jj, r) in acc.iter().enumerate() {
-            out[jj * batch + c..jj * batch + c + LANES].copy_from_slice(r);
+        for (jj, r) in acc.iter_mut().enumerate() {
+            if hidden {
+                tanh_slice(r);
+            }
+            out[jj * batch + c..jj * batch + c + S].copy_from_slice(r);
         }
     }
     for jj in 0..J {
         let zrow = &mut out[jj * batch + full..(jj + 1) * batch];
         zrow.fill(b[jj]);
-        for i in 0..n_in {
-            axpy(
-                w[jj * n_in + i],
-                &input[i * batch + full..(i + 1) * batch],
-                zrow,
-            );
+        for (i, row) in input.chunks_exact(batch).enumerate() {
+            axpy(w[jj * n_in + i], &row[full..], zrow);
+        }
+        if hidden {
+            tanh_slice(zrow);
         }
     }
 }
@@ -577,11 +631,38 @@ fn layer_backprop_batch(
     batch: usize,
 ) {
     // dL/dW_ji = sum_b delta[j, b] a[i, b] ; dL/db_j = sum_b delta[j, b]
+    // Each dot product and each sum has one chain of dependent additions; four dot products
+    // (one delta row against four input rows) and eight bias sums go side by side, so that
+    // the chains overlap. Each result keeps the bits of `dot` and of `iter().sum()`.
     for (j, drow) in delta.chunks_exact(batch).enumerate() {
-        for (i, arow) in input.chunks_exact(batch).enumerate() {
-            gw[j * n_in + i] = dot(drow, arow);
+        let g = &mut gw[j * n_in..(j + 1) * n_in];
+        let mut rows = input.chunks_exact(batch);
+        for out in g.chunks_exact_mut(4) {
+            let b: [&[f32]; 4] = std::array::from_fn(|_| rows.next().expect("n_in rows"));
+            out.copy_from_slice(&dots(drow, b));
         }
-        gb[j] = drow.iter().sum();
+        // The last 1-3 rows: the same kernel, its unused slots given the delta row itself.
+        let tail = g.chunks_exact_mut(4).into_remainder();
+        if !tail.is_empty() {
+            let mut b: [&[f32]; 4] = [drow; 4];
+            for (slot, arow) in b.iter_mut().zip(rows) {
+                *slot = arow;
+            }
+            let d = dots(drow, b);
+            tail.copy_from_slice(&d[..tail.len()]);
+        }
+    }
+    let mut blocks = delta.chunks_exact(8 * batch);
+    for (out, block) in gb.chunks_exact_mut(8).zip(blocks.by_ref()) {
+        out.copy_from_slice(&sums::<8>(block, batch));
+    }
+    for (out, drow) in gb
+        .chunks_exact_mut(8)
+        .into_remainder()
+        .iter_mut()
+        .zip(blocks.remainder().chunks_exact(batch))
+    {
+        *out = drow.iter().sum();
     }
     if let Some((d_prev, a_prev)) = below {
         // dL/dA[i, :] = sum_j W_ji delta[j, :] (j ascending), then * (1 - A^2) (tanh

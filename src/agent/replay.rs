@@ -240,14 +240,17 @@ impl ReplayBuffer {
         // Two passes: first the rows, side by side (independent loads of random rows of a
         // buffer far larger than the caches, which the CPU overlaps), then the transpose from
         // there, in cache. One pass that scatters each row as it arrives stalls on every miss.
-        // The row PREFETCH samples ahead is touched first (its first and last float), so that
-        // its cache misses are under way while this row is copied.
-        const PREFETCH: usize = 8;
+        // The row PREFETCH samples ahead is prefetched (each of its cache lines), so that its
+        // misses are under way while this row is copied. (A load of it instead, as before,
+        // stalled the copy once the misses filled the CPU's queue.)
+        const PREFETCH: usize = 16;
         self.rows.clear();
         for (b, &i) in self.idx.iter().enumerate() {
             if let Some(&ahead) = self.idx.get(b + PREFETCH) {
-                let at = ahead as usize * r;
-                std::hint::black_box((self.data[at], self.data[at + r - 1]));
+                let row = &self.data[ahead as usize * r..(ahead as usize + 1) * r];
+                for line in row.chunks(16).chain(std::iter::once(&row[r - 1..])) {
+                    prefetch(line);
+                }
             }
             self.rows
                 .extend_from_slice(&self.data[i as usize * r..(i as usize + 1) * r]);
@@ -287,4 +290,19 @@ impl MiniBatch {
             intrinsic: Vec::new(),
         }
     }
+}
+
+/// Asks the CPU to bring the cache line holding `v[0]` into the caches, without waiting for
+/// it (x86-64's `prefetcht0`; nothing elsewhere). Changes no value.
+#[inline(always)]
+fn prefetch(v: &[f32]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        // SAFETY: SSE is part of the x86-64 baseline, and a prefetch reads no memory into the
+        // program (it cannot fault, even on a bad address); `v` is a live slice anyway.
+        unsafe { _mm_prefetch::<_MM_HINT_T0>(v.as_ptr().cast()) };
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = v;
 }
