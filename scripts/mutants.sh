@@ -5,6 +5,7 @@
 #   bash scripts/mutants.sh src/agent/icac.rs    # only the groups holding these files
 #   MUTANTS_SHARD=1/4 bash scripts/mutants.sh    # one shard of each group (e.g. across machines)
 #   MUTANTS_ITERATE=1 bash scripts/mutants.sh ... # retest only what the last run did not catch
+#   MUTANTS_RE='fn dots|fn sums' bash scripts/mutants.sh src/agent/mlp.rs  # only mutants matching
 #
 # Each group runs cargo-mutants on its files with the test targets that exercise them (not the
 # whole suite: the four slow end-to-end targets alone take ~90 s per mutant). A mutant that only
@@ -63,6 +64,7 @@ for g in "${groups[@]}"; do
   shard=()
   [ -n "${MUTANTS_SHARD:-}" ] && shard=(--shard "$MUTANTS_SHARD")
   [ -n "${MUTANTS_ITERATE:-}" ] && shard+=(--iterate)
+  [ -n "${MUTANTS_RE:-}" ] && shard+=(--re "$MUTANTS_RE")
   # --cargo-arg reaches the build phase too (`cargo test --no-run`), so only these targets are
   # built for each mutant; arguments after `--` would reach the test phase alone.
   targets=()
