@@ -36,6 +36,53 @@ fn train_agent(out: &Path) -> Command {
     c
 }
 
+/// SIGTERM twice in a row (what a child of a killed `reproduce` gets: the parent-death signal
+/// once per thread of the dying parent) is one clean stop, not the abort of a second Ctrl-C:
+/// the run ends its episode and checkpoints, although no periodic checkpoint was due.
+#[test]
+fn a_repeated_sigterm_is_one_clean_stop() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run.mcap");
+    let mut child = train_agent(&out)
+        .args([
+            "--set",
+            "agent.checkpoint_every=1000",
+            "--set",
+            "agent.episodes=100000",
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Running: its log is open, and it has had time to learn a little.
+    let t0 = std::time::Instant::now();
+    while partials(&out).is_empty() {
+        assert!(t0.elapsed().as_secs() < 120, "the run never opened its log");
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "train-agent ended early"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    for _ in 0..2 {
+        // SAFETY: a signal to our own child process.
+        unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
+        // Apart, so that the kernel does not merge them into one pending signal, and both
+        // within the episode the first one lets finish.
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    assert!(
+        files(dir.path()).iter().any(|f| f.ends_with(".ckpt")),
+        "no checkpoint: the second SIGTERM aborted the run; files {:?}; stderr {err}",
+        files(dir.path())
+    );
+}
+
 /// The tests here time their kills against a reference run: one at a time.
 static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
@@ -203,8 +250,9 @@ fn sigkill_of_the_reproduce_parent_leaves_no_orphan_and_a_rerun_gives_the_same_t
         .count();
     assert!(
         checkpoints >= 1,
-        "no run was interrupted: {:?}",
-        files(&agents)
+        "no run was interrupted: {:?}; the runs' console logs: {}",
+        files(&agents),
+        console_logs(&agents)
     );
     run_ok(&mut reproduce(&out));
     // (table1.md also lists the runs' paths, which differ.)
@@ -328,4 +376,17 @@ fn recover_makes_a_sigkilled_collect_readable_up_to_its_last_whole_chunk() {
     );
     // The partial file stays (it is the input); recover never writes over it.
     assert!(partial.exists());
+}
+
+/// Every `*.log` file in `dir`, name and text (what a failure message should show).
+fn console_logs(dir: &Path) -> String {
+    let mut out = String::new();
+    for e in std::fs::read_dir(dir).unwrap().flatten() {
+        let p = e.path();
+        if p.extension().is_some_and(|x| x == "log") {
+            let text = std::fs::read_to_string(&p).unwrap_or_default();
+            out.push_str(&format!("\n--- {}:\n{text}", p.display()));
+        }
+    }
+    out
 }

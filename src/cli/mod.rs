@@ -98,23 +98,35 @@ enum Command {
     Recover(recover::RecoverArgs),
 }
 
-/// Set by Ctrl-C, SIGTERM or SIGHUP (ctrlc's `termination` feature: a cluster's time limit
-/// or a closed terminal stops a run as cleanly as Ctrl-C); long loops poll it and close their
-/// outputs properly.
+/// Set by Ctrl-C, SIGTERM or SIGHUP (a cluster's time limit or a closed terminal stops a run
+/// as cleanly as Ctrl-C); long loops poll it and close their outputs properly.
 pub fn interrupted() -> &'static AtomicBool {
     static FLAG: OnceLock<AtomicBool> = OnceLock::new();
     FLAG.get_or_init(|| AtomicBool::new(false))
 }
 
+/// A thread that takes SIGINT, SIGTERM and SIGHUP (signal-hook) and sets [`interrupted`]. A
+/// second Ctrl-C (SIGINT) gives up at once (exit 130). A repeated SIGTERM or SIGHUP is the same
+/// stop, not an abort: a child of `reproduce` gets its parent-death SIGTERM once for each thread
+/// of a parent that was killed (the kernel re-sends it as the child is handed from thread to
+/// thread), and an abort then would leave no checkpoint.
 fn install_interrupt_handler() {
-    let _ = ctrlc::set_handler(|| {
-        if interrupted().swap(true, Ordering::SeqCst) {
-            // Second Ctrl-C: give up at once.
-            std::process::exit(130);
+    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+    let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP]) else {
+        return;
+    };
+    std::thread::spawn(move || {
+        for signal in signals.forever() {
+            if interrupted().swap(true, Ordering::SeqCst) {
+                if signal == SIGINT {
+                    std::process::exit(130);
+                }
+                continue;
+            }
+            eprintln!(
+                "\ninterrupt: finishing the current block and closing outputs (Ctrl-C again to abort)"
+            );
         }
-        eprintln!(
-            "\ninterrupt: finishing the current block and closing outputs (Ctrl-C again to abort)"
-        );
     });
 }
 
