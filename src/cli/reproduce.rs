@@ -70,26 +70,8 @@ pub struct ReproduceArgs {
     /// The last stage to run: `sfa` (frames and the SFA model: the first job of a cluster
     /// submission, scripts/slurm_submit.sh), `agents` (and the agent runs) or `report` (all).
     /// Stages already up to date are skipped as always.
-    #[arg(long, value_enum, default_value_t = UntilArg::Report)]
-    until: UntilArg,
-}
-
-/// `--until` of `reproduce`.
-#[derive(Clone, Copy, Debug, clap::ValueEnum)]
-enum UntilArg {
-    Sfa,
-    Agents,
-    Report,
-}
-
-impl From<UntilArg> for Until {
-    fn from(u: UntilArg) -> Self {
-        match u {
-            UntilArg::Sfa => Until::Sfa,
-            UntilArg::Agents => Until::Agents,
-            UntilArg::Report => Until::Report,
-        }
-    }
+    #[arg(long, value_enum, default_value_t = Until::Report)]
+    until: Until,
 }
 
 /// How agent runs are grouped into processes (reproduce and plan).
@@ -134,7 +116,7 @@ pub fn run_reproduce(args: ReproduceArgs) -> anyhow::Result<ExitCode> {
         per_process: args.grouping.runs_per_process.map(|k| k as usize),
         exe: exe()?,
         command: crate::provenance::command_line(),
-        until: args.until.into(),
+        until: args.until,
     };
     let multi = indicatif::MultiProgress::new();
     let mut say = |line: &str| multi.suspend(|| println!("{line}"));

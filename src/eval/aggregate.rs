@@ -332,11 +332,7 @@ fn profile(
 }
 
 fn setting_label(reward: Option<RewardKind>) -> &'static str {
-    match reward {
-        Some(RewardKind::Dense) => "dense",
-        Some(RewardKind::Sparse) => "sparse",
-        None => "both (stratified)",
-    }
+    reward.map_or("both (stratified)", RewardKind::as_str)
 }
 
 fn fmt(x: Option<f64>, ci: Option<&ConfidenceInterval>) -> String {

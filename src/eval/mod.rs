@@ -87,6 +87,10 @@ fn list_left_out(left_out: &[load::LeftOut]) -> String {
     s
 }
 
+/// Episodes at the end of a run that make up "final performance": the paper's 200 (Table 1).
+/// The default of [`EvalOptions::final_window`], and what `train-agent`'s summary line averages.
+pub const FINAL_WINDOW: usize = 200;
+
 /// Options of [`run_eval`].
 #[derive(Clone, Debug)]
 pub struct EvalOptions {
@@ -108,7 +112,7 @@ pub struct EvalOptions {
 impl Default for EvalOptions {
     fn default() -> Self {
         Self {
-            final_window: 200,
+            final_window: FINAL_WINDOW,
             smooth: 50,
             bootstrap_resamples: 10_000,
             bootstrap_seed: 2018,

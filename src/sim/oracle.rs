@@ -99,10 +99,8 @@ pub fn oracle_steps(
     };
     for n in 1..=max_steps.min(full.max(1)) {
         let m = n as f64 * f64::from(max_step);
-        let (lo, hi): (Vec<f64>, Vec<f64>) = s
-            .iter()
-            .map(|&v| ((v - m).max(-limit), (v + m).min(limit)))
-            .unzip();
+        let lo = s.map(|v| (v - m).max(-limit));
+        let hi = s.map(|v| (v + m).min(limit));
         let center = [0, 1, 2].map(|k| (lo[k] + hi[k]) / 2.0);
         let half = [0, 1, 2].map(|k| (hi[k] - lo[k]) / 2.0);
         if let Some(q) = reaches(geom, center, half, goal, f64::from(radius), MAX_BOXES) {

@@ -57,7 +57,7 @@ pub struct ReproduceOptions {
 }
 
 /// The last stage `reproduce` runs ([`ReproduceOptions::until`]).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, clap::ValueEnum)]
 pub enum Until {
     /// The frames and the SFA model (what every agent run needs first).
     Sfa,

@@ -89,9 +89,9 @@ pub struct TrainAgentSummary {
     pub already_complete: bool,
 }
 
-/// Episodes at the end of a run that the summary line averages over: eval's final-performance
-/// window ([`crate::eval::EvalOptions::final_window`], the paper's 200).
-pub const FINAL_WINDOW: usize = 200;
+/// Episodes at the end of a run that the summary line averages over: eval's default
+/// final-performance window (the paper's 200).
+pub use crate::eval::FINAL_WINDOW;
 
 /// The returns and steps of the training episodes so far (for the progress line and the summary).
 #[derive(Default)]
