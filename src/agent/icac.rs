@@ -72,7 +72,8 @@ pub struct IcacConfig {
     /// reward, std ~0.1-0.15 per step; with 2 the intrinsic reward is mostly the perception
     /// error, std ~0.04-0.05.) Measured, sparse task, slow features, seeds 0-19: ICAC with 2
     /// beat CACLA on 15 of 20 seeds (28.2 final steps against 32.0; 7 of 10 on seeds 10-19,
-    /// checked after choosing on 0-9); with 20 it tied (4 of 10 on seeds 0-9).
+    /// checked after choosing on 0-9), but on a second fresh set, seeds 20-29, on 4 of 10 with
+    /// one tie (30.6 against 31.3); with 20 it tied (4 of 10 on seeds 0-9).
     pub average_window: usize,
     /// Hidden tanh units of every forward model. Default 20 (paper Sec. 4: "The predictors are
     /// 2-layer MLPs", same size as actor and critic).
