@@ -123,3 +123,19 @@ fn every_answer_is_reachable_in_that_many_steps_and_not_in_one_fewer() {
         "the grid found the oracle's n in only {agree} of {cases}"
     );
 }
+
+#[test]
+fn a_goal_on_the_radius_around_the_start_is_found_in_one_step() {
+    // A paper run's seed 22, episode 463 (start zero, goal_radius 0.33): the start's tip is
+    // 0.330 m from the goal, so the boxes around it straddle the sphere of the radius; one move
+    // (yaw +10 degrees, the others a little back) reaches 0.3268 m, and the agents did it in
+    // one and two steps. A depth-first search spent its whole box budget on the sphere and
+    // answered None for every step count.
+    let g = ArmGeometry::default();
+    let goal = [0.001_037_306, -0.239_330_74, 0.771_847_5];
+    let q1 = [0.174_532_92, -0.053_563_51, -0.050_326_634];
+    assert!(distance(tip_position(&g, q1), goal) < 0.33);
+    let (n, w) = oracle_steps(&g, [0.0; 3], goal, 0.33, STEP, 1000).expect("reachable");
+    assert_eq!(n, 1);
+    assert!(distance(tip_position(&g, w), goal) <= 0.33);
+}

@@ -26,8 +26,39 @@ pub const TOLERANCE: f64 = 1e-6;
 /// that keeps any input from running long; never reached in the tests' 2,000 random cases).
 const MAX_BOXES: usize = 200_000;
 
+/// A box of the search, ordered by its bound: the smallest lower bound on the tip's distance to
+/// the goal first.
+struct Candidate {
+    bound: f64,
+    center: [f64; 3],
+    half: [f64; 3],
+}
+
+impl PartialEq for Candidate {
+    fn eq(&self, other: &Self) -> bool {
+        self.cmp(other) == std::cmp::Ordering::Equal
+    }
+}
+impl Eq for Candidate {}
+impl PartialOrd for Candidate {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for Candidate {
+    /// Reversed, so that `BinaryHeap` (a max-heap) pops the smallest bound.
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        other.bound.total_cmp(&self.bound)
+    }
+}
+
 /// Whether some configuration within `half[j]` of `center[j]` (per joint) puts the tip within
 /// `radius` of `goal`; with it, the configuration found.
+///
+/// Best-first: the box with the smallest lower bound is split next. (Depth-first, as before,
+/// could spend the whole box budget on the boxes along the sphere of `radius` around the goal,
+/// which can be neither kept nor dropped until they are tiny, and answer "no" for a goal that
+/// one move reaches: a paper run's seed 22, episode 463.)
 fn reaches(
     geom: &ArmGeometry,
     center: [f64; 3],
@@ -38,13 +69,9 @@ fn reaches(
 ) -> Option<[f32; 3]> {
     let reach = f64::from(geom.upper_arm_length + geom.forearm_length);
     let speed = [reach, reach, f64::from(geom.forearm_length)];
-    let mut stack = vec![(center, half)];
-    let mut seen = 0;
-    while let Some((c, h)) = stack.pop() {
-        seen += 1;
-        if seen > max_boxes {
-            return None;
-        }
+    // Evaluates a box: its centre if that reaches the goal, else the box to split with its
+    // lower bound, unless even the bound cannot get there (or the box is below the tolerance).
+    let examine = |c: [f64; 3], h: [f64; 3]| -> Result<Option<Candidate>, [f32; 3]> {
         let q = c.map(|v| v as f32);
         let tip = tip_position(geom, q);
         let d = (0..3)
@@ -52,12 +79,28 @@ fn reaches(
             .sum::<f64>()
             .sqrt();
         if d <= radius {
-            return Some(q);
+            return Err(q);
         }
         let spread: f64 = (0..3).map(|k| speed[k] * h[k]).sum();
         if d - spread > radius || spread < TOLERANCE {
-            continue;
+            return Ok(None);
         }
+        Ok(Some(Candidate {
+            bound: d - spread,
+            center: c,
+            half: h,
+        }))
+    };
+    let mut heap = std::collections::BinaryHeap::new();
+    let mut seen = 1;
+    match examine(center, half) {
+        Err(q) => return Some(q),
+        Ok(first) => heap.extend(first),
+    }
+    while let Some(Candidate {
+        center: c, half: h, ..
+    }) = heap.pop()
+    {
         // Split the joint that moves the tip most across the box.
         let k = (0..3)
             .max_by(|&a, &b| (speed[a] * h[a]).total_cmp(&(speed[b] * h[b])))
@@ -65,9 +108,16 @@ fn reaches(
         let mut hh = h;
         hh[k] = h[k] / 2.0;
         for s in [-1.0, 1.0] {
+            seen += 1;
+            if seen > max_boxes {
+                return None;
+            }
             let mut cc = c;
             cc[k] = c[k] + s * hh[k];
-            stack.push((cc, hh));
+            match examine(cc, hh) {
+                Err(q) => return Some(q),
+                Ok(next) => heap.extend(next),
+            }
         }
     }
     None
