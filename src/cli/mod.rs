@@ -7,6 +7,7 @@ mod eval;
 mod recover;
 mod render;
 mod reproduce;
+mod sweep;
 mod train_agent;
 mod train_sfa;
 
@@ -93,6 +94,11 @@ enum Command {
     /// Print the shell commands reproduce would run, one per step, to run them elsewhere (GNU
     /// parallel, Slurm).
     Plan(reproduce::PlanArgs),
+    /// Reproduce over a grid of config readings (default configs/claim.toml): a folder per
+    /// cell, frames, SFA models and runs shared between cells where their values agree, then a
+    /// table and one figure per axis across the cells. Resumable like reproduce; --plan prints
+    /// it as shell lines.
+    Sweep(sweep::SweepArgs),
     /// Make what a hard stop (SIGKILL, power loss, a full disk) left of a log readable: the
     /// whole chunks of its hidden .partial file, copied into a closed MCAP file.
     Recover(recover::RecoverArgs),
@@ -154,6 +160,7 @@ pub fn run() -> anyhow::Result<ExitCode> {
         Command::Eval(args) => eval::run(args),
         Command::Reproduce(args) => reproduce::run_reproduce(args),
         Command::Plan(args) => reproduce::run_plan(args),
+        Command::Sweep(args) => sweep::run(args),
         Command::Recover(args) => recover::run(args),
     }
 }

@@ -82,7 +82,7 @@ pub struct GroupingArgs {
     /// reproduce spreads the learning runs evenly over --jobs processes (at most 32 each);
     /// plan puts up to 32 in a line.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=4096))]
-    runs_per_process: Option<u64>,
+    pub runs_per_process: Option<u64>,
 }
 
 /// Arguments of `plan`.

@@ -17,10 +17,10 @@ use super::table::{Period, Quantity, Table1};
 use super::EvalOptions;
 use crate::agent::AgentKind;
 use crate::task::RewardKind;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// IQM and mean of one agent's per-run scores, in one reward setting or both.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct ScoreCell {
     /// All episodes or the final window.
     pub period: Period,
@@ -41,7 +41,7 @@ pub struct ScoreCell {
 }
 
 /// The probability that `better`'s run takes fewer steps than `than`'s.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct ImprovementCell {
     /// All episodes or the final window.
     pub period: Period,
@@ -59,7 +59,7 @@ pub struct ImprovementCell {
 
 /// A performance profile: for each threshold `tau = 0, 1, 2, ...` steps, the fraction of an
 /// agent's runs whose final mean steps are below `tau`.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Profile {
     /// The reward setting.
     pub reward: RewardKind,
@@ -77,7 +77,7 @@ pub struct Profile {
 
 /// How far an agent's runs are from the fewest steps possible (the kinematic oracle,
 /// `sim::oracle`, logged per episode).
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct OracleCell {
     /// All episodes or the final window.
     pub period: Period,
@@ -96,7 +96,7 @@ pub struct OracleCell {
 }
 
 /// Everything this module computes for one report.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Aggregate {
     /// Bootstrap resamples per interval.
     pub resamples: usize,
@@ -110,6 +110,25 @@ pub struct Aggregate {
     pub profiles: Vec<Profile>,
     /// Steps over the oracle's, per period, reward setting and agent (runs that logged it).
     pub oracle: Vec<OracleCell>,
+    /// The test episodes after training, per reward setting and agent (runs that had them).
+    #[serde(default)]
+    pub greedy: Vec<GreedyCell>,
+}
+
+/// How often the learned policy reaches the goal in the test episodes after training
+/// (`/greedy_episode`: the actor's mean action, no exploration noise, no learning).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct GreedyCell {
+    /// The reward setting.
+    pub reward: RewardKind,
+    /// The agent.
+    pub agent: AgentKind,
+    /// Runs with test episodes.
+    pub runs: usize,
+    /// The mean over runs of each run's fraction of test episodes that reached the goal.
+    pub reach_rate: Option<f64>,
+    /// Its percentile bootstrap CI over runs.
+    pub reach_rate_ci: Option<ConfidenceInterval>,
 }
 
 /// The comparisons reported: (better, than).
@@ -283,6 +302,35 @@ pub fn compute(table: &Table1, runs: &[Run], opts: &EvalOptions) -> Aggregate {
             }
         }
     }
+    let mut greedy = Vec::new();
+    for reward in RewardKind::ALL {
+        for agent in AgentKind::ALL {
+            let rates: Vec<f64> = runs
+                .iter()
+                .filter(|r| r.agent == agent && r.reward == reward && !r.greedy.is_empty())
+                .map(|r| {
+                    let reached = r.greedy.iter().filter(|e| e.reached).count();
+                    reached as f64 / r.greedy.len() as f64
+                })
+                .collect();
+            if rates.is_empty() {
+                continue;
+            }
+            greedy.push(GreedyCell {
+                reward,
+                agent,
+                runs: rates.len(),
+                reach_rate: stats::mean(&rates),
+                reach_rate_ci: stats::stratified_bootstrap_ci(
+                    &[&rates],
+                    |s| stats::mean(&s[0]),
+                    opts.bootstrap_resamples,
+                    opts.confidence,
+                    seed(),
+                ),
+            });
+        }
+    }
     Aggregate {
         resamples: opts.bootstrap_resamples,
         confidence: opts.confidence,
@@ -290,6 +338,7 @@ pub fn compute(table: &Table1, runs: &[Run], opts: &EvalOptions) -> Aggregate {
         improvement,
         profiles,
         oracle,
+        greedy,
     }
 }
 
@@ -354,7 +403,29 @@ const ORACLE_HEADER: [&str; 6] = [
     "steps / oracle [CI]",
 ];
 
+const GREEDY_HEADER: [&str; 4] = ["reward", "agent", "runs", "reach rate [CI]"];
+
 impl Aggregate {
+    fn greedy_rows(&self) -> Vec<Vec<String>> {
+        self.greedy
+            .iter()
+            .map(|c| {
+                vec![
+                    c.reward.as_str().to_string(),
+                    c.agent.label().to_string(),
+                    c.runs.to_string(),
+                    fmt(c.reach_rate, c.reach_rate_ci.as_ref()),
+                ]
+            })
+            .collect()
+    }
+
+    const GREEDY_NOTE: &'static str =
+        "Test episodes after training (the actor's mean action, no exploration noise, no \
+         learning, new goals): per run, the fraction that reached the goal within the step \
+         limit; mean over runs, percentile bootstrap CI over runs. The random agent's are \
+         random episodes.";
+
     fn score_rows(&self) -> Vec<Vec<String>> {
         self.scores
             .iter()
@@ -451,6 +522,14 @@ impl Aggregate {
                 table(&ORACLE_HEADER, rows)
             ));
         }
+        let rows = self.greedy_rows();
+        if !rows.is_empty() {
+            s.push_str(&format!(
+                "\n## Test episodes: reach rate\n\n{}\n\n{}",
+                Self::GREEDY_NOTE,
+                table(&GREEDY_HEADER, rows)
+            ));
+        }
         s
     }
 
@@ -486,6 +565,14 @@ impl Aggregate {
                 "<h2>Steps over the oracle's</h2>\n<p>{}</p>\n{}",
                 escape(Self::ORACLE_NOTE),
                 table(&ORACLE_HEADER, rows)
+            ));
+        }
+        let rows = self.greedy_rows();
+        if !rows.is_empty() {
+            s.push_str(&format!(
+                "<h2>Test episodes: reach rate</h2>\n<p>{}</p>\n{}",
+                escape(Self::GREEDY_NOTE),
+                table(&GREEDY_HEADER, rows)
             ));
         }
         s
@@ -756,6 +843,7 @@ mod tests {
                     wall_time: 0.0,
                 })
                 .collect(),
+            greedy: Vec::new(),
         }
     }
 

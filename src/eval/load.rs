@@ -9,7 +9,7 @@ use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use crate::log::TOPIC_EPISODE;
+use crate::log::{TOPIC_EPISODE, TOPIC_GREEDY_EPISODE};
 
 /// One complete run: its identity from the run record and its episodes in order.
 #[derive(Clone, Debug, Serialize)]
@@ -29,6 +29,10 @@ pub struct Run {
     /// The episodes, sorted by index, indices exactly `0..n`.
     #[serde(skip)]
     pub episodes: Vec<EpisodeRecord>,
+    /// Its test episodes after training (`/greedy_episode`: the actor's mean action, no
+    /// learning), in the order logged; empty when it had none.
+    #[serde(skip)]
+    pub greedy: Vec<EpisodeRecord>,
 }
 
 impl Run {
@@ -134,15 +138,19 @@ pub fn read_run(path: &Path) -> Result<Run, String> {
     let (agent, reward, seed) = (meta.agent, meta.reward, record.provenance.seed);
     let expected = meta.episodes as usize;
     let mut episodes = Vec::with_capacity(expected);
+    let mut greedy = Vec::new();
     file.for_each_message(|topic, _, data| {
-        if topic == TOPIC_EPISODE {
-            let rec: EpisodeRecord =
-                serde_json::from_slice(data).map_err(|e| crate::log::LogError::Content {
-                    path: path.to_path_buf(),
-                    message: format!("an {TOPIC_EPISODE} message is not an EpisodeRecord: {e}"),
-                })?;
-            episodes.push(rec);
-        }
+        let into = match topic {
+            TOPIC_EPISODE => &mut episodes,
+            TOPIC_GREEDY_EPISODE => &mut greedy,
+            _ => return Ok(()),
+        };
+        let rec: EpisodeRecord =
+            serde_json::from_slice(data).map_err(|e| crate::log::LogError::Content {
+                path: path.to_path_buf(),
+                message: format!("an {topic} message is not an EpisodeRecord: {e}"),
+            })?;
+        into.push(rec);
         Ok(())
     })
     .map_err(|e| format!("unreadable: {e}"))?;
@@ -186,6 +194,7 @@ pub fn read_run(path: &Path) -> Result<Run, String> {
         config_hash: record.provenance.config_hash.clone(),
         git_revision: record.provenance.git_revision.clone(),
         episodes,
+        greedy,
     })
 }
 

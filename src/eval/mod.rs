@@ -380,6 +380,8 @@ pub fn run_eval(
                     y_label: unit.into(),
                     note: format!("{smooth_note}; {band_note}"),
                     series,
+                    x_categories: None,
+                    y_range: None,
                 },
             ));
         }
@@ -436,6 +438,8 @@ pub fn run_eval(
                 y_label: unit.into(),
                 note,
                 series,
+                x_categories: None,
+                y_range: None,
             },
         ));
     }
@@ -474,6 +478,8 @@ pub fn run_eval(
                     opts.confidence * 100.0
                 ),
                 series,
+                x_categories: None,
+                y_range: None,
             },
         ));
     }

@@ -91,6 +91,11 @@ pub struct Figure {
     pub note: String,
     /// The series; may be empty (the plot then says so).
     pub series: Vec<Series>,
+    /// Names of the x positions `0, 1, ...` (a sweep's axis values), drawn as the x ticks
+    /// instead of numbers; `None`: numeric ticks.
+    pub x_categories: Option<Vec<String>>,
+    /// The y range; `None`: the data's, padded.
+    pub y_range: Option<(f64, f64)>,
 }
 
 /// Image size in pixels (SVG and PNG).
@@ -135,7 +140,15 @@ fn tick_label(v: f64, step: f64) -> String {
 /// The data range of a figure, padded by 5% (0..1 when empty or flat).
 fn ranges(fig: &Figure) -> ((f64, f64), (f64, f64)) {
     let xmax = fig.series.iter().map(|s| s.curve.len()).max().unwrap_or(0);
-    let x = (0.0, (xmax.max(2) - 1) as f64);
+    let x = match &fig.x_categories {
+        // Half a position of margin either side, so the first and last values are not on the
+        // frame.
+        Some(c) => (-0.5, c.len().max(1) as f64 - 0.5),
+        None => (0.0, (xmax.max(2) - 1) as f64),
+    };
+    if let Some((lo, hi)) = fig.y_range.filter(|(lo, hi)| lo < hi) {
+        return (x, (lo, hi));
+    }
     let mut lo = f64::INFINITY;
     let mut hi = f64::NEG_INFINITY;
     for s in &fig.series {
@@ -186,6 +199,27 @@ fn bresenham(a: (i32, i32), b: (i32, i32), put: &mut impl FnMut(i32, i32)) {
 }
 
 /// Draws `fig` on `root`. `family` is the font family for text; `None` leaves all text out.
+/// The runs of consecutive positions where a curve's mean and band are all finite (a sweep's
+/// cells not run yet are gaps, not zeros).
+fn finite_segments(c: &Curve) -> Vec<Vec<usize>> {
+    let mut out: Vec<Vec<usize>> = Vec::new();
+    let mut cur = Vec::new();
+    for i in 0..c.len() {
+        let ok = [c.mean.get(i), c.low.get(i), c.high.get(i)]
+            .iter()
+            .all(|v| v.is_some_and(|v| v.is_finite()));
+        if ok {
+            cur.push(i);
+        } else if !cur.is_empty() {
+            out.push(std::mem::take(&mut cur));
+        }
+    }
+    if !cur.is_empty() {
+        out.push(cur);
+    }
+    out
+}
+
 fn draw<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     fig: &Figure,
@@ -204,7 +238,10 @@ fn draw<DB: DrawingBackend>(
         .map_err(|e| plot_err("chart", e))?;
     let area = chart.plotting_area();
     let grid = RGBColor(225, 225, 225);
-    let xticks = nice_ticks(x0, x1, 8);
+    let xticks = match &fig.x_categories {
+        Some(c) => (0..c.len()).map(|i| i as f64).collect(),
+        None => nice_ticks(x0, x1, 8),
+    };
     let yticks = nice_ticks(y0, y1, 7);
     for &t in &xticks {
         area.draw(&PathElement::new(vec![(t, y0), (t, y1)], grid))
@@ -216,46 +253,58 @@ fn draw<DB: DrawingBackend>(
     }
     for s in &fig.series {
         let c = RGBColor(s.color.0, s.color.1, s.color.2);
-        let n = s.curve.len();
-        if n == 0 {
-            continue;
+        for seg in finite_segments(&s.curve) {
+            if let [i] = seg[..] {
+                // One point: its band is an error bar.
+                let x = i as f64;
+                area.draw(&PathElement::new(
+                    vec![(x, s.curve.low[i]), (x, s.curve.high[i])],
+                    c.stroke_width(2),
+                ))
+                .map_err(|e| plot_err("band", e))?;
+                continue;
+            }
+            let mut poly: Vec<(f64, f64)> =
+                seg.iter().map(|&i| (i as f64, s.curve.high[i])).collect();
+            poly.extend(seg.iter().rev().map(|&i| (i as f64, s.curve.low[i])));
+            area.draw(&Polygon::new(poly, c.mix(0.22).filled()))
+                .map_err(|e| plot_err("band", e))?;
         }
-        let mut poly: Vec<(f64, f64)> = (0..n).map(|i| (i as f64, s.curve.high[i])).collect();
-        poly.extend((0..n).rev().map(|i| (i as f64, s.curve.low[i])));
-        area.draw(&Polygon::new(poly, c.mix(0.22).filled()))
-            .map_err(|e| plot_err("band", e))?;
     }
     for s in &fig.series {
         let c = RGBColor(s.color.0, s.color.1, s.color.2);
-        let pts: Vec<(f64, f64)> = s
-            .curve
-            .mean
-            .iter()
-            .enumerate()
-            .map(|(i, v)| (i as f64, *v))
-            .collect();
-        if raster {
-            // On a bitmap, plotters draws 1-px lines anti-aliased (Wu's algorithm: steep
-            // segments become faint, broken strokes) and 2-px lines as polygons (spikes at
-            // sharp corners that the data does not have). Solid Bresenham segments at four
-            // offsets make a 2-px line with neither.
-            let px: Vec<(i32, i32)> = pts.iter().map(|p| chart.backend_coord(p)).collect();
-            let mut put = |x: i32, y: i32| {
-                for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
-                    let _ = root.draw_pixel((x + dx, y + dy), &c);
+        for seg in finite_segments(&s.curve) {
+            let pts: Vec<(f64, f64)> = seg.iter().map(|&i| (i as f64, s.curve.mean[i])).collect();
+            if fig.x_categories.is_some() {
+                for p in &pts {
+                    area.draw(&Circle::new(*p, 5, c.filled()))
+                        .map_err(|e| plot_err("marker", e))?;
                 }
-            };
-            if let [only] = px[..] {
-                put(only.0, only.1);
             }
-            for seg in px.windows(2) {
-                bresenham(seg[0], seg[1], &mut put);
+            if raster {
+                // On a bitmap, plotters draws 1-px lines anti-aliased (Wu's algorithm: steep
+                // segments become faint, broken strokes) and 2-px lines as polygons (spikes at
+                // sharp corners that the data does not have). Solid Bresenham segments at four
+                // offsets make a 2-px line with neither.
+                let px: Vec<(i32, i32)> = pts.iter().map(|p| chart.backend_coord(p)).collect();
+                let mut put = |x: i32, y: i32| {
+                    for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                        let _ = root.draw_pixel((x + dx, y + dy), &c);
+                    }
+                };
+                if let [only] = px[..] {
+                    put(only.0, only.1);
+                }
+                for seg in px.windows(2) {
+                    bresenham(seg[0], seg[1], &mut put);
+                }
+            } else {
+                area.draw(&PathElement::new(pts, c.stroke_width(2)))
+                    .map_err(|e| plot_err("line", e))?;
             }
-        } else {
-            area.draw(&PathElement::new(pts, c.stroke_width(2)))
-                .map_err(|e| plot_err("line", e))?;
         }
     }
+    // Frame and tick marks, in pixels.
     // Frame and tick marks, in pixels.
     let (px0, py1) = chart.backend_coord(&(x0, y0));
     let (px1, py0) = chart.backend_coord(&(x1, y1));
@@ -324,11 +373,11 @@ fn draw<DB: DrawingBackend>(
     };
     for &t in &xticks {
         let (px, _) = chart.backend_coord(&(t, y0));
-        put(
-            &tick_label(t, xstep),
-            &text(17.0, HPos::Center, VPos::Top),
-            (px, py1 + 8),
-        )?;
+        let label = match &fig.x_categories {
+            Some(c) => c.get(t as usize).cloned().unwrap_or_default(),
+            None => tick_label(t, xstep),
+        };
+        put(&label, &text(17.0, HPos::Center, VPos::Top), (px, py1 + 8))?;
     }
     for &t in &yticks {
         let (_, py) = chart.backend_coord(&(x0, t));
@@ -447,6 +496,8 @@ mod tests {
                 color: (200, 30, 30),
                 curve,
             }],
+            x_categories: None,
+            y_range: None,
         }
     }
 

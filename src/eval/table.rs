@@ -50,7 +50,9 @@ impl Quantity {
 }
 
 /// Over which episodes of a run the mean is taken.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, serde::Deserialize,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Period {
     /// All episodes of the run ("learning speed").

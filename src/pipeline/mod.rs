@@ -8,5 +8,6 @@
 pub mod collect;
 pub mod observe;
 pub mod reproduce;
+pub mod sweep;
 pub mod train_agent;
 pub mod train_sfa;

@@ -246,6 +246,43 @@ pub fn write(path: &Path, bytes: &[u8]) -> io::Result<()> {
     f.commit().map(|_| ())
 }
 
+/// Puts the file `from` also under `to`, atomically: a hard link made under a temporary name
+/// beside `to` and renamed onto it (a copy, made the same way, where links are not possible:
+/// another file system). Nothing is done when `to` is already `from` (the same file). A sweep's
+/// cell shows an earlier cell's run this way.
+pub fn link(from: &Path, to: &Path) -> io::Result<()> {
+    use std::os::unix::fs::MetadataExt;
+    let src = std::fs::metadata(from)?;
+    if let Ok(dst) = std::fs::metadata(to) {
+        if (dst.dev(), dst.ino()) == (src.dev(), src.ino()) {
+            return Ok(());
+        }
+    }
+    let dir = folder(to);
+    std::fs::create_dir_all(dir)?;
+    let name = to
+        .file_name()
+        .ok_or_else(|| io::Error::new(io::ErrorKind::InvalidInput, "expected a file name"))?;
+    // A free temporary name (the placeholder file goes at once: hard_link needs the name free).
+    let tmp = tempfile::Builder::new()
+        .prefix(&format!(".{}.", name.to_string_lossy()))
+        .suffix(".partial")
+        .tempfile_in(dir)?
+        .into_temp_path();
+    let tmp_name = tmp.to_path_buf();
+    tmp.close()?;
+    if std::fs::hard_link(from, &tmp_name).is_err() {
+        let mut f = AtomicFile::create(to)?;
+        io::copy(&mut File::open(from)?, &mut f)?;
+        return f.commit().map(|_| ());
+    }
+    if let Err(e) = std::fs::rename(&tmp_name, to) {
+        let _ = std::fs::remove_file(&tmp_name);
+        return Err(e);
+    }
+    sync_dir(dir)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

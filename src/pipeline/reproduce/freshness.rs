@@ -10,20 +10,64 @@ use crate::log::LogFile;
 use crate::provenance::{Output, RunRecord};
 use std::path::Path;
 
-/// Sections the frames depend on (besides `seed`).
-pub const FRAMES_SECTIONS: &[&str] = &["arm", "sim", "collect", "render"];
-/// Sections the SFA model depends on (besides `seed` and the frames themselves).
-pub const SFA_SECTIONS: &[&str] = &["arm", "sim", "collect", "render", "sfa"];
-/// Sections an icac or cacla run depends on (besides its seed and the SFA model itself).
-pub const AGENT_SECTIONS: &[&str] = &["arm", "sim", "collect", "render", "sfa", "task", "agent"];
-/// Sections a random run depends on (besides its seed): it never sees the features.
-pub const RANDOM_SECTIONS: &[&str] = &["arm", "sim", "render", "task", "agent"];
+/// What an output depends on: whole sections of the config (besides `seed`), less some of
+/// their sub-tables or keys (dotted paths), which [`config_difference`] then ignores.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Depends {
+    /// Top-level sections (`"agent"`).
+    pub sections: &'static [&'static str],
+    /// Parts of those sections that do not count (`"agent.icac"`).
+    pub except: &'static [&'static str],
+}
+
+/// What the frames depend on (besides `seed`).
+pub const FRAMES_SECTIONS: Depends = Depends {
+    sections: &["arm", "sim", "collect", "render"],
+    except: &[],
+};
+/// What the SFA model depends on (besides `seed` and the frames themselves).
+pub const SFA_SECTIONS: Depends = Depends {
+    sections: &["arm", "sim", "collect", "render", "sfa"],
+    except: &[],
+};
+/// What an icac run depends on (besides its seed and the SFA model itself).
+pub const AGENT_SECTIONS: Depends = Depends {
+    sections: &["arm", "sim", "collect", "render", "sfa", "task", "agent"],
+    except: &[],
+};
+/// What a cacla run depends on: an icac run's values less ICAC's own (`build_agent` gives CACLA
+/// only `[agent.cacla]`), so a change of ICAC's settings (a sweep's `average_window`) leaves the
+/// CACLA runs current.
+pub const CACLA_SECTIONS: Depends = Depends {
+    sections: AGENT_SECTIONS.sections,
+    except: &["agent.itm", "agent.icac"],
+};
+/// What a random run depends on (besides its seed): it never sees the features, and draws its
+/// actions uniformly whatever the learners' settings (`build_agent` gives it `action_dim` only).
+pub const RANDOM_SECTIONS: Depends = Depends {
+    sections: &["arm", "sim", "render", "task", "agent"],
+    except: &[
+        "agent.cacla",
+        "agent.itm",
+        "agent.icac",
+        "agent.standardize_goal",
+    ],
+};
+
+/// What a run of `agent` depends on.
+pub fn agent_depends(agent: AgentKind) -> Depends {
+    match agent {
+        AgentKind::Random => RANDOM_SECTIONS,
+        AgentKind::Cacla => CACLA_SECTIONS,
+        AgentKind::Icac => AGENT_SECTIONS,
+    }
+}
 
 fn parse_table(text: &str) -> Result<toml::Table, String> {
     toml::from_str::<toml::Table>(text).map_err(|e| e.to_string().trim_end().to_string())
 }
 
-fn section(t: &toml::Table, name: &str) -> Option<toml::Value> {
+fn section(t: &toml::Table, name: &str, except: &[&str]) -> Option<toml::Value> {
     let mut v = t.get(name).cloned();
     if name == "collect" {
         // Only the held-out walk reads it, and as its `steps`.
@@ -31,12 +75,31 @@ fn section(t: &toml::Table, name: &str) -> Option<toml::Value> {
             c.remove("heldout_steps");
         }
     }
+    for path in except {
+        let mut parts = path.split('.');
+        if parts.next() != Some(name) {
+            continue;
+        }
+        let parts: Vec<&str> = parts.collect();
+        let Some((last, parents)) = parts.split_last() else {
+            return None;
+        };
+        let mut node = v.as_mut();
+        for p in parents {
+            node = node
+                .and_then(|n| n.as_table_mut())
+                .and_then(|t| t.get_mut(*p));
+        }
+        if let Some(t) = node.and_then(|n| n.as_table_mut()) {
+            t.remove(*last);
+        }
+    }
     v
 }
 
 /// Compares the config an output recorded (`recorded`, TOML) with `expected` on `seed` and
-/// `sections`. `None` when they agree; otherwise says what differs.
-pub fn config_difference(recorded: &str, expected: &Config, sections: &[&str]) -> Option<String> {
+/// what `depends` names. `None` when they agree; otherwise says what differs.
+pub fn config_difference(recorded: &str, expected: &Config, depends: Depends) -> Option<String> {
     let rec = match parse_table(recorded) {
         Ok(t) => t,
         Err(e) => return Some(format!("its recorded config is unreadable: {e}")),
@@ -50,9 +113,11 @@ pub fn config_difference(recorded: &str, expected: &Config, sections: &[&str]) -
             expected.seed
         ));
     }
-    let changed: Vec<String> = sections
+    let except = depends.except;
+    let changed: Vec<String> = depends
+        .sections
         .iter()
-        .filter(|s| section(&rec, s) != section(&exp, s))
+        .filter(|s| section(&rec, s, except) != section(&exp, s, except))
         .map(|s| format!("[{s}]"))
         .collect();
     if changed.is_empty() {
@@ -60,6 +125,23 @@ pub fn config_difference(recorded: &str, expected: &Config, sections: &[&str]) -
     } else {
         Some(format!("{} changed", changed.join(", ")))
     }
+}
+
+/// `seed` and what `depends` names of `cfg`, as one string: two configs have the same key
+/// exactly when [`config_difference`] finds no difference between them (a sweep's cells share
+/// an output by this key).
+pub fn depends_key(cfg: &Config, depends: Depends) -> String {
+    let t = parse_table(&cfg.to_toml()).expect("a config's own TOML parses");
+    let mut key = toml::Table::new();
+    if let Some(seed) = t.get("seed") {
+        key.insert("seed".into(), seed.clone());
+    }
+    for s in depends.sections {
+        if let Some(v) = section(&t, s, depends.except) {
+            key.insert(s.to_string(), v);
+        }
+    }
+    key.to_string()
 }
 
 /// Whether a step's outputs are current.
@@ -163,12 +245,11 @@ pub fn agent_freshness(log: &Path, run: &AgentRun, cfg: &Config, model_hash: &st
     };
     let mut expected = cfg.clone();
     expected.seed = run.seed;
-    let sections = if run.agent == AgentKind::Random {
-        RANDOM_SECTIONS
-    } else {
-        AGENT_SECTIONS
-    };
-    if let Some(d) = config_difference(&record.provenance.config, &expected, sections) {
+    if let Some(d) = config_difference(
+        &record.provenance.config,
+        &expected,
+        agent_depends(run.agent),
+    ) {
         return Freshness::Stale(d);
     }
     if run.agent != AgentKind::Random && meta.sfa_model_hash.as_deref() != Some(model_hash) {

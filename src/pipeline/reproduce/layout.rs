@@ -27,6 +27,9 @@ pub fn heldout_config(cfg: &Config) -> Config {
 pub struct Layout {
     /// The output folder.
     pub out: PathBuf,
+    /// The folder of the frames and the SFA model: `out` itself, or (a sweep's cell) the folder
+    /// of the earlier cell whose frames and model these are.
+    pub shared: PathBuf,
 }
 
 impl Layout {
@@ -34,6 +37,14 @@ impl Layout {
     pub fn new(out: &Path) -> Self {
         Self {
             out: out.to_path_buf(),
+            shared: out.to_path_buf(),
+        }
+    }
+    /// The layout under `out`, reading the frames and the SFA model from `shared`.
+    pub fn with_shared(out: &Path, shared: &Path) -> Self {
+        Self {
+            out: out.to_path_buf(),
+            shared: shared.to_path_buf(),
         }
     }
     /// The effective config the agent runs read: `OUT/config.toml`.
@@ -42,15 +53,15 @@ impl Layout {
     }
     /// Training frames: `OUT/frames.mcap`.
     pub fn frames(&self) -> PathBuf {
-        self.out.join("frames.mcap")
+        self.shared.join("frames.mcap")
     }
     /// Held-out frames: `OUT/frames_heldout.mcap`.
     pub fn heldout(&self) -> PathBuf {
-        self.out.join("frames_heldout.mcap")
+        self.shared.join("frames_heldout.mcap")
     }
     /// The SFA model: `OUT/sfa.model` (its report is `OUT/sfa_report.json`).
     pub fn model(&self) -> PathBuf {
-        self.out.join("sfa.model")
+        self.shared.join("sfa.model")
     }
     /// The folder of agent logs (what `eval` reads): `OUT/agents`.
     pub fn agents(&self) -> PathBuf {

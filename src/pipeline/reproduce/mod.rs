@@ -13,7 +13,8 @@
 //! `heldout_steps`, which only the held-out walk reads, as its `steps`) and `[render]`; the SFA
 //! model on those plus `[sfa]` and the exact training frames (their config hash); an agent run on
 //! its seed, `[task]`, `[agent]` and (for icac and cacla) the exact SFA model (its file hash, which
-//! the log records). A stopped `reproduce` therefore picks up where it was, and a changed config
+//! the log records), less what that agent never reads ([`agent_depends`]: a cacla run ignores
+//! `[agent.icac]` and `[agent.itm]`, a random run every learner setting). A stopped `reproduce` therefore picks up where it was, and a changed config
 //! reruns only what it affects. An agent log that is incomplete but otherwise current continues
 //! with `--resume` when its checkpoint exists.
 
@@ -23,8 +24,9 @@ mod layout;
 mod plan;
 
 pub use freshness::{
-    agent_freshness, config_difference, frames_freshness, sfa_freshness, Freshness, AGENT_SECTIONS,
-    FRAMES_SECTIONS, RANDOM_SECTIONS, SFA_SECTIONS,
+    agent_depends, agent_freshness, config_difference, depends_key, frames_freshness,
+    sfa_freshness, Depends, Freshness, AGENT_SECTIONS, CACLA_SECTIONS, FRAMES_SECTIONS,
+    RANDOM_SECTIONS, SFA_SECTIONS,
 };
 pub use layout::{
     agent_runs, group_runs, heldout_config, heldout_seed, AgentRun, Layout, RunGroup,
@@ -120,7 +122,7 @@ impl ReproduceSummary {
 }
 
 /// Writes `text` to `path` atomically ([`crate::store`]) unless it already holds exactly that.
-fn write_if_changed(path: &Path, text: &str) -> anyhow::Result<()> {
+pub(crate) fn write_if_changed(path: &Path, text: &str) -> anyhow::Result<()> {
     if std::fs::read_to_string(path).ok().as_deref() == Some(text) {
         return Ok(());
     }
@@ -128,7 +130,11 @@ fn write_if_changed(path: &Path, text: &str) -> anyhow::Result<()> {
         .with_context(|| format!("cannot write {}", path.display()))
 }
 
-fn stage_bar(multi: &indicatif::MultiProgress, len: u64, what: &str) -> indicatif::ProgressBar {
+pub(crate) fn stage_bar(
+    multi: &indicatif::MultiProgress,
+    len: u64,
+    what: &str,
+) -> indicatif::ProgressBar {
     let pb = multi.add(indicatif::ProgressBar::new(len));
     pb.set_style(
         indicatif::ProgressStyle::with_template(
@@ -293,11 +299,86 @@ pub fn reproduce(
 
     // 4. Agent runs, as child processes.
     let runs = agent_runs(cfg);
-    let model_hash = crate::provenance::file_hash(&layout.model())?;
+    let agents = run_agents(cfg, &layout, &runs, opts, interrupt, multi, say)?;
+    if agents.interrupted {
+        say("train-agent: interrupted; run reproduce again to continue");
+        return Ok(summary);
+    }
+    record(
+        &mut summary,
+        say,
+        "train-agent",
+        agents.ran == 0,
+        agents.detail(&layout),
+    );
+    if opts.until == Until::Agents {
+        summary.complete = true;
+        return Ok(summary);
+    }
+
+    // 5. Eval.
+    let report = eval_stage(&layout.agents(), &layout.report(), multi, say)?;
+    summary.markdown = report.markdown;
+    record(&mut summary, say, "eval", report.skipped, report.detail);
+    summary.complete = true;
+    Ok(summary)
+}
+
+/// What [`run_agents`] did.
+#[derive(Clone, Debug)]
+pub struct AgentsOutcome {
+    /// Runs asked for.
+    pub runs: usize,
+    /// Runs that were (re)made or resumed.
+    pub ran: usize,
+    /// Runs already up to date.
+    pub up_to_date: usize,
+    /// Whether an interrupt stopped them (their logs are closed as incomplete, with
+    /// checkpoints: the next call resumes them).
+    pub interrupted: bool,
+}
+
+impl AgentsOutcome {
+    /// One line for a person.
+    pub fn detail(&self, layout: &Layout) -> String {
+        if self.ran == 0 {
+            format!("skipped (all {} runs up to date)", self.runs)
+        } else {
+            format!(
+                "ran {} of {} runs ({} up to date) -> {}",
+                self.ran,
+                self.runs,
+                self.up_to_date,
+                layout.agents().display()
+            )
+        }
+    }
+}
+
+/// Makes every run of `runs` that is not up to date under `layout` (the train-agent stage of
+/// [`reproduce`]): each as part of a lock-step group in a child process with `layout.config()`
+/// as its config, which must hold `cfg`. Runs that fail are an error.
+pub fn run_agents(
+    cfg: &Config,
+    layout: &Layout,
+    runs: &[AgentRun],
+    opts: &ReproduceOptions,
+    interrupt: &AtomicBool,
+    multi: &indicatif::MultiProgress,
+    say: &mut dyn FnMut(&str),
+) -> anyhow::Result<AgentsOutcome> {
+    let model_hash = if runs
+        .iter()
+        .any(|r| r.agent != crate::agent::AgentKind::Random)
+    {
+        crate::provenance::file_hash(&layout.model())?
+    } else {
+        String::new()
+    };
     let pb = stage_bar(multi, runs.len() as u64, "train-agent");
     let mut pending = Vec::new();
     let mut up_to_date = 0usize;
-    for run in &runs {
+    for run in runs {
         let log = layout.agent_log(run);
         match agent_freshness(&log, run, cfg, &model_hash) {
             Freshness::UpToDate => up_to_date += 1,
@@ -325,7 +406,7 @@ pub fn reproduce(
         None => spread_over_jobs(&pending, opts.jobs),
     };
     let groups: Vec<Job> = groups.into_iter().map(|group| Job { group }).collect();
-    let failed = jobs::run_jobs(groups, &layout, opts, interrupt, &pb, say)?.failed;
+    let failed = jobs::run_jobs(groups, layout, opts, interrupt, &pb, say)?.failed;
     pb.finish_with_message("done");
     if !failed.is_empty() {
         bail!(
@@ -335,79 +416,70 @@ pub fn reproduce(
             failed.join("; ")
         );
     }
-    if interrupt.load(Ordering::SeqCst) {
-        say("train-agent: interrupted; run reproduce again to continue");
-        return Ok(summary);
-    }
-    record(
-        &mut summary,
-        say,
-        "train-agent",
-        to_run == 0,
-        if to_run == 0 {
-            format!("skipped (all {} runs up to date)", runs.len())
-        } else {
-            format!(
-                "ran {to_run} of {} runs ({up_to_date} up to date) -> {}",
-                runs.len(),
-                layout.agents().display()
-            )
-        },
-    );
+    Ok(AgentsOutcome {
+        runs: runs.len(),
+        ran: to_run,
+        up_to_date,
+        interrupted: interrupt.load(Ordering::SeqCst),
+    })
+}
 
-    if opts.until == Until::Agents {
-        summary.complete = true;
-        return Ok(summary);
-    }
+/// What [`eval_stage`] did.
+#[derive(Clone, Debug)]
+pub struct EvalOutcome {
+    /// Whether the report was up to date.
+    pub skipped: bool,
+    /// Table 1 as Markdown.
+    pub markdown: Option<String>,
+    /// One line for a person.
+    pub detail: String,
+}
 
-    // 5. Eval.
+/// The eval stage of [`reproduce`]: the report of the logs in `agents` into `report`, skipped
+/// when the report says it was made from exactly these logs and options (by `eval`, a plan's
+/// last line, or an earlier run).
+pub fn eval_stage(
+    agents: &Path,
+    report: &Path,
+    multi: &indicatif::MultiProgress,
+    say: &mut dyn FnMut(&str),
+) -> anyhow::Result<EvalOutcome> {
     let pb = stage_bar(multi, 1, "eval");
-    // Up to date when the report says it was made from exactly these logs and options, by
-    // `eval` (a plan's last line) or by an earlier reproduce.
     let eval_opts = crate::eval::EvalOptions::default();
-    let inputs = crate::eval::inputs_stamp(&layout.agents(), &eval_opts)?;
-    let table = layout.report().join("table1.md");
-    let stamp_ok = std::fs::read_to_string(layout.report().join(crate::eval::INPUTS_FILE))
+    let inputs = crate::eval::inputs_stamp(agents, &eval_opts)?;
+    let table = report.join("table1.md");
+    let stamp_ok = std::fs::read_to_string(report.join(crate::eval::INPUTS_FILE))
         .ok()
         .as_deref()
         == Some(inputs.as_str());
     if stamp_ok && table.exists() {
         pb.finish_with_message("skipped");
-        summary.markdown = std::fs::read_to_string(&table).ok();
-        record(
-            &mut summary,
-            say,
-            "eval",
-            true,
-            format!("skipped (up to date: {})", layout.report().display()),
-        );
-    } else {
-        let s = crate::eval::run_eval(&layout.agents(), &layout.report(), &eval_opts)
-            .with_context(|| format!("eval of {}", layout.agents().display()))?;
-        pb.set_position(1);
-        pb.finish_with_message("done");
-        let used: usize = s.runs_used.values().map(Vec::len).sum();
-        for l in &s.left_out {
-            say(&format!(
-                "eval: left out {}: {}",
-                l.path.display(),
-                l.reason
-            ));
-        }
-        summary.markdown = Some(s.markdown);
-        record(
-            &mut summary,
-            say,
-            "eval",
-            false,
-            format!(
-                "ran: {used} runs used -> {}",
-                layout.report().join("index.html").display()
-            ),
-        );
+        return Ok(EvalOutcome {
+            skipped: true,
+            markdown: std::fs::read_to_string(&table).ok(),
+            detail: format!("skipped (up to date: {})", report.display()),
+        });
     }
-    summary.complete = true;
-    Ok(summary)
+    let s = crate::eval::run_eval(agents, report, &eval_opts)
+        .with_context(|| format!("eval of {}", agents.display()))?;
+    pb.set_position(1);
+    pb.finish_with_message("done");
+    let used: usize = s.runs_used.values().map(Vec::len).sum();
+    for l in &s.left_out {
+        say(&format!(
+            "eval: left out {}: {}",
+            l.path.display(),
+            l.reason
+        ));
+    }
+    Ok(EvalOutcome {
+        skipped: false,
+        markdown: Some(s.markdown),
+        detail: format!(
+            "ran: {used} runs used -> {}",
+            report.join("index.html").display()
+        ),
+    })
 }
 
 #[cfg(test)]

@@ -1,0 +1,532 @@
+//! pipeline::sweep::report: the table across a sweep's cells ("Where the paper's claim holds")
+//! and one figure per axis, from each cell's `report/aggregate.json` (what `eval` computed for
+//! that cell: IQM with stratified bootstrap CIs, probabilities of improvement, the oracle, the
+//! test episodes). A cell counts when its report is current (its `inputs.txt` matches its
+//! logs); the others are listed as not reported yet.
+
+use super::spec::Grid;
+use crate::agent::AgentKind;
+use crate::eval::aggregate::Aggregate;
+use crate::eval::stats::ConfidenceInterval;
+use crate::eval::{EvalOptions, Period};
+use crate::task::RewardKind;
+use anyhow::Context;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+/// A value with its confidence interval.
+#[derive(Clone, Copy, Debug, Serialize, PartialEq)]
+pub struct Estimate {
+    /// The point estimate.
+    pub value: f64,
+    /// Its CI (`None` with fewer than two runs).
+    pub ci: Option<ConfidenceInterval>,
+}
+
+/// What the reading says about the paper's claim (ICAC takes fewer final steps than CACLA).
+#[derive(Clone, Copy, Debug, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Verdict {
+    /// P(ICAC < CACLA)'s whole CI is above 0.5.
+    Holds,
+    /// Its whole CI is below 0.5: CACLA is better.
+    Reversed,
+    /// Its CI contains 0.5.
+    NotSettled,
+    /// No value (a missing agent).
+    NoData,
+}
+
+impl Verdict {
+    /// From P(ICAC < CACLA) and its CI.
+    pub fn of(p: Option<&Estimate>) -> Verdict {
+        match p.and_then(|e| e.ci) {
+            Some(ci) if ci.low > 0.5 => Verdict::Holds,
+            Some(ci) if ci.high < 0.5 => Verdict::Reversed,
+            Some(_) => Verdict::NotSettled,
+            None => Verdict::NoData,
+        }
+    }
+
+    /// For a person.
+    pub fn label(self) -> &'static str {
+        match self {
+            Verdict::Holds => "holds",
+            Verdict::Reversed => "reversed (CACLA better)",
+            Verdict::NotSettled => "not settled",
+            Verdict::NoData => "n/a",
+        }
+    }
+}
+
+/// One row: a cell in one reward setting.
+#[derive(Clone, Debug, Serialize)]
+pub struct Row {
+    /// The cell's position in the grid, from 1.
+    pub cell: usize,
+    /// Its label.
+    pub label: String,
+    /// Its value per axis (as in the label).
+    pub values: Vec<String>,
+    /// The reward setting.
+    pub reward: RewardKind,
+    /// The seeds, as `--seeds` writes them.
+    pub seeds: String,
+    /// Runs per agent ([`AgentKind::ALL`] order).
+    pub runs: [usize; 3],
+    /// IQM of the final steps per agent.
+    pub iqm: [Option<Estimate>; 3],
+    /// P(ICAC < CACLA), final steps.
+    pub p_icac_cacla: Option<Estimate>,
+    /// P(ICAC < Random), final steps.
+    pub p_icac_random: Option<Estimate>,
+    /// Test-episode reach rate per agent.
+    pub reach: [Option<Estimate>; 3],
+    /// Final steps over the oracle's per agent.
+    pub oracle_ratio: [Option<Estimate>; 3],
+    /// What it says about the claim.
+    pub verdict: Verdict,
+}
+
+fn estimate(v: Option<f64>, ci: Option<ConfidenceInterval>) -> Option<Estimate> {
+    v.filter(|x| x.is_finite())
+        .map(|value| Estimate { value, ci })
+}
+
+fn slot(agent: AgentKind) -> usize {
+    AgentKind::ALL
+        .iter()
+        .position(|&a| a == agent)
+        .expect("every agent is in ALL")
+}
+
+/// The row of one cell's aggregate in `reward`.
+pub fn row(
+    cell: usize,
+    label: &str,
+    values: Vec<String>,
+    seeds: String,
+    reward: RewardKind,
+    a: &Aggregate,
+) -> Row {
+    let fin = Period::FinalPerformance;
+    let mut runs = [0; 3];
+    let mut iqm = [None; 3];
+    let mut reach = [None; 3];
+    let mut oracle_ratio = [None; 3];
+    for c in a
+        .scores
+        .iter()
+        .filter(|c| c.period == fin && c.reward == Some(reward))
+    {
+        runs[slot(c.agent)] = c.runs;
+        iqm[slot(c.agent)] = estimate(c.iqm, c.iqm_ci);
+    }
+    for c in a.greedy.iter().filter(|c| c.reward == reward) {
+        reach[slot(c.agent)] = estimate(c.reach_rate, c.reach_rate_ci);
+    }
+    for c in a
+        .oracle
+        .iter()
+        .filter(|c| c.period == fin && c.reward == reward)
+    {
+        oracle_ratio[slot(c.agent)] = estimate(c.ratio, c.ratio_ci);
+    }
+    let p = |better: AgentKind, than: AgentKind| {
+        a.improvement
+            .iter()
+            .find(|c| {
+                c.period == fin && c.reward == Some(reward) && c.better == better && c.than == than
+            })
+            .and_then(|c| estimate(c.probability, c.ci))
+    };
+    let p_icac_cacla = p(AgentKind::Icac, AgentKind::Cacla);
+    Row {
+        cell,
+        label: label.to_string(),
+        values,
+        reward,
+        seeds,
+        runs,
+        iqm,
+        p_icac_random: p(AgentKind::Icac, AgentKind::Random),
+        verdict: Verdict::of(p_icac_cacla.as_ref()),
+        p_icac_cacla,
+        reach,
+        oracle_ratio,
+    }
+}
+
+/// What [`write_report`] wrote.
+#[derive(Clone, Debug)]
+pub struct Written {
+    /// The report folder.
+    pub dir: PathBuf,
+    /// Cells with a current report.
+    pub cells_reported: usize,
+    /// The table as Markdown.
+    pub markdown: String,
+}
+
+/// The record at the head of `claim.json`.
+#[derive(Serialize)]
+struct ClaimFile<'a> {
+    /// Seed, base config (with the grid's overrides), crate version, git revision, command.
+    provenance: crate::provenance::Provenance,
+    /// The grid file, as read.
+    grid_file: String,
+    /// The grid's text.
+    grid: String,
+    /// Cells with a current report / all.
+    cells_reported: usize,
+    cells: usize,
+    rows: &'a [Row],
+    /// Cells without a current report.
+    not_reported: Vec<String>,
+}
+
+/// A cell's aggregate when its report is current.
+fn current_aggregate(cell_dir: &Path) -> anyhow::Result<Option<Aggregate>> {
+    let report = cell_dir.join("report");
+    let agents = cell_dir.join("agents");
+    if !agents.is_dir() {
+        return Ok(None);
+    }
+    let stamp = crate::eval::inputs_stamp(&agents, &EvalOptions::default())?;
+    let written = std::fs::read_to_string(report.join(crate::eval::INPUTS_FILE)).ok();
+    if written.as_deref() != Some(stamp.as_str()) {
+        return Ok(None);
+    }
+    let path = report.join("aggregate.json");
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    let a: Aggregate = serde_json::from_str(&text)
+        .with_context(|| format!("{}: not an eval aggregate", path.display()))?;
+    Ok(Some(a))
+}
+
+fn fmt_est(e: &Option<Estimate>, digits: usize) -> String {
+    match e {
+        None => "n/a".into(),
+        Some(e) => match e.ci {
+            Some(ci) => format!(
+                "{:.d$} [{:.d$}, {:.d$}]",
+                e.value,
+                ci.low,
+                ci.high,
+                d = digits
+            ),
+            None => format!("{:.d$}", e.value, d = digits),
+        },
+    }
+}
+
+/// The rows of every cell with a current report, in grid order, and the labels of the others.
+pub fn collect_rows(grid: &Grid, out: &Path) -> anyhow::Result<(Vec<Row>, Vec<String>)> {
+    let mut rows = Vec::new();
+    let mut missing = Vec::new();
+    for cell in &grid.cells {
+        let dir = super::cell_dir(out, cell);
+        let Some(a) = current_aggregate(&dir)? else {
+            missing.push(format!("{} {}", cell.index, cell.label));
+            continue;
+        };
+        let c = &cell.config;
+        let seeds: Vec<u64> = (0..c.reproduce.seeds as u64).map(|i| c.seed + i).collect();
+        let values: Vec<String> = grid
+            .axes
+            .iter()
+            .zip(&cell.at)
+            .map(|(ax, &j)| ax.label(j))
+            .collect();
+        for &reward in &c.reproduce.rewards {
+            rows.push(row(
+                cell.index,
+                &cell.label,
+                values.clone(),
+                crate::seed::format_seed_list(&seeds),
+                reward,
+                &a,
+            ));
+        }
+    }
+    Ok((rows, missing))
+}
+
+/// The Markdown table of `rows`.
+pub fn markdown(grid: &Grid, rows: &[Row], missing: &[String]) -> String {
+    let mut header: Vec<String> = vec!["cell".into()];
+    header.extend(grid.axes.iter().map(|a| format!("{} ({})", a.name, a.key)));
+    header.extend(
+        [
+            "reward",
+            "seeds",
+            "IQM final steps: Random",
+            "CACLA",
+            "ICAC",
+            "P(ICAC < CACLA)",
+            "P(ICAC < Random)",
+            "test reach rate: CACLA",
+            "ICAC",
+            "steps / oracle: CACLA",
+            "ICAC",
+            "the claim",
+        ]
+        .map(String::from),
+    );
+    let mut s =
+        String::from("# Where the paper's claim holds: ICAC against CACLA, reading by reading\n\n");
+    s.push_str(&format!(
+        "Grid {} (base {}). Final steps: each run's mean steps per episode over its last {} \
+         episodes (fewer is better); IQM over runs with 95% stratified percentile bootstrap \
+         CIs; P(ICAC < CACLA): the probability that an ICAC run takes fewer final steps than a \
+         CACLA run (ties half), with its bootstrap CI. The claim (ICAC learns faster than \
+         CACLA) holds in a cell when that CI lies above 0.5, is reversed when it lies below, \
+         and is not settled otherwise. Test reach rate: the fraction of the test episodes \
+         after training (no noise, no learning) that reached the goal.\n\n",
+        grid.path.display(),
+        grid.base.display(),
+        crate::eval::FINAL_WINDOW
+    ));
+    s.push_str(&format!(
+        "| {} |\n|{}\n",
+        header.join(" | "),
+        "---|".repeat(header.len())
+    ));
+    for r in rows {
+        let mut cols = vec![r.cell.to_string()];
+        cols.extend(r.values.iter().cloned());
+        let i = |a: AgentKind| slot(a);
+        cols.extend([
+            r.reward.as_str().to_string(),
+            r.seeds.clone(),
+            fmt_est(&r.iqm[i(AgentKind::Random)], 1),
+            fmt_est(&r.iqm[i(AgentKind::Cacla)], 1),
+            fmt_est(&r.iqm[i(AgentKind::Icac)], 1),
+            fmt_est(&r.p_icac_cacla, 2),
+            fmt_est(&r.p_icac_random, 2),
+            fmt_est(&r.reach[i(AgentKind::Cacla)], 2),
+            fmt_est(&r.reach[i(AgentKind::Icac)], 2),
+            fmt_est(&r.oracle_ratio[i(AgentKind::Cacla)], 1),
+            fmt_est(&r.oracle_ratio[i(AgentKind::Icac)], 1),
+            r.verdict.label().to_string(),
+        ]);
+        s.push_str(&format!("| {} |\n", cols.join(" | ")));
+    }
+    let count = |v: Verdict| rows.iter().filter(|r| r.verdict == v).count();
+    s.push_str(&format!(
+        "\nOf {} readings reported: the claim holds in {}, is reversed in {}, not settled in {}.\n",
+        rows.len(),
+        count(Verdict::Holds),
+        count(Verdict::Reversed),
+        count(Verdict::NotSettled)
+    ));
+    if !missing.is_empty() {
+        s.push_str(&format!(
+            "\nNot reported yet ({} cells; run the sweep again, or with --cells): {}.\n",
+            missing.len(),
+            missing.join("; ")
+        ));
+    }
+    s
+}
+
+/// The CSV of `rows`: one line per row, estimates as value, low, high.
+pub fn csv(grid: &Grid, rows: &[Row]) -> String {
+    let mut head: Vec<String> = vec!["cell".into()];
+    head.extend(grid.axes.iter().map(|a| a.name.clone()));
+    head.extend(["reward", "seeds"].map(String::from));
+    let est_cols = |name: &str| {
+        vec![
+            name.to_string(),
+            format!("{name}_low"),
+            format!("{name}_high"),
+        ]
+    };
+    let mut names = Vec::new();
+    for a in AgentKind::ALL {
+        names.push(format!("iqm_final_steps_{a}"));
+    }
+    names.extend(["p_icac_below_cacla", "p_icac_below_random"].map(String::from));
+    for a in AgentKind::ALL {
+        names.push(format!("test_reach_rate_{a}"));
+    }
+    for a in AgentKind::ALL {
+        names.push(format!("steps_over_oracle_{a}"));
+    }
+    for n in &names {
+        head.extend(est_cols(n));
+    }
+    head.push("claim".into());
+    let mut s = head.join(",") + "\n";
+    let num = |e: &Option<Estimate>| -> [String; 3] {
+        match e {
+            None => [String::new(), String::new(), String::new()],
+            Some(e) => [
+                format!("{}", e.value),
+                e.ci.map_or(String::new(), |c| format!("{}", c.low)),
+                e.ci.map_or(String::new(), |c| format!("{}", c.high)),
+            ],
+        }
+    };
+    for r in rows {
+        let mut cols = vec![r.cell.to_string()];
+        cols.extend(r.values.iter().cloned());
+        cols.push(r.reward.as_str().into());
+        cols.push(format!("\"{}\"", r.seeds));
+        let mut ests: Vec<&Option<Estimate>> = r.iqm.iter().collect();
+        ests.push(&r.p_icac_cacla);
+        ests.push(&r.p_icac_random);
+        ests.extend(r.reach.iter());
+        ests.extend(r.oracle_ratio.iter());
+        for e in ests {
+            cols.extend(num(e));
+        }
+        cols.push(format!("{:?}", r.verdict).to_lowercase());
+        s.push_str(&(cols.join(",") + "\n"));
+    }
+    s
+}
+
+/// The figure of one axis: P(ICAC < CACLA) at each of its values, one line per combination of
+/// the other axes' values (and reward setting), with its CI.
+pub fn axis_figure(grid: &Grid, axis: usize, rows: &[Row]) -> crate::eval::plot::Figure {
+    use crate::eval::curves::Curve;
+    use crate::eval::plot::{Figure, Series};
+    let ax = &grid.axes[axis];
+    let n = ax.values.len();
+    // Lines keyed by the other axes' values and the reward, in order of first appearance.
+    let mut keys: Vec<(Vec<String>, RewardKind)> = Vec::new();
+    for r in rows {
+        let mut other = r.values.clone();
+        other.remove(axis);
+        if !keys.contains(&(other.clone(), r.reward)) {
+            keys.push((other, r.reward));
+        }
+    }
+    const COLORS: [(u8, u8, u8); 8] = [
+        (31, 119, 180),
+        (214, 39, 40),
+        (44, 160, 44),
+        (148, 103, 189),
+        (255, 127, 14),
+        (140, 86, 75),
+        (227, 119, 194),
+        (23, 190, 207),
+    ];
+    let mut series: Vec<Series> = keys
+        .iter()
+        .enumerate()
+        .map(|(k, (other, reward))| {
+            let mut curve = Curve {
+                mean: vec![f64::NAN; n],
+                low: vec![f64::NAN; n],
+                high: vec![f64::NAN; n],
+                runs: 0,
+            };
+            for r in rows.iter().filter(|r| {
+                let mut o = r.values.clone();
+                o.remove(axis);
+                o == *other && r.reward == *reward
+            }) {
+                let j = (0..n)
+                    .find(|&j| ax.label(j) == r.values[axis])
+                    .expect("a row's value is one of its axis's");
+                if let Some(e) = &r.p_icac_cacla {
+                    curve.mean[j] = e.value;
+                    let ci = e.ci.unwrap_or(ConfidenceInterval {
+                        low: e.value,
+                        high: e.value,
+                        degenerate: true,
+                    });
+                    curve.low[j] = ci.low;
+                    curve.high[j] = ci.high;
+                    curve.runs = curve.runs.max(r.runs[slot(AgentKind::Icac)]);
+                }
+            }
+            let names: Vec<String> = grid
+                .axes
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| *i != axis)
+                .map(|(_, a)| a.name.clone())
+                .zip(other)
+                .map(|(name, v)| format!("{name}={v}"))
+                .collect();
+            let mut label = names.join(", ");
+            if label.is_empty() {
+                label = "all".into();
+            }
+            Series {
+                label: format!("{label} ({})", reward.as_str()),
+                color: COLORS[k % COLORS.len()],
+                curve,
+            }
+        })
+        .collect();
+    series.push(Series {
+        label: "0.5: no difference".into(),
+        color: (150, 150, 150),
+        curve: Curve {
+            mean: vec![0.5; n],
+            low: vec![0.5; n],
+            high: vec![0.5; n],
+            runs: 0,
+        },
+    });
+    Figure {
+        title: format!("P(ICAC < CACLA) over {} ({})", ax.name, ax.key),
+        x_label: format!("{} ({})", ax.name, ax.key),
+        y_label: "P(ICAC takes fewer final steps than CACLA)".into(),
+        note: "final 200 episodes; bars and bands: 95% stratified bootstrap CI; above 0.5: ICAC better".into(),
+        series,
+        x_categories: Some((0..n).map(|j| ax.label(j)).collect()),
+        y_range: Some((0.0, 1.0)),
+    }
+}
+
+/// Writes `OUT/report/`: `claim.md`, `claim.csv`, `claim.json` and `axis_NAME.svg/.png` per
+/// axis, from every cell with a current report.
+pub fn write_report(grid: &Grid, out: &Path, command: &str) -> anyhow::Result<Written> {
+    let dir = out.join("report");
+    let (rows, missing) = collect_rows(grid, out)?;
+    let md = markdown(grid, &rows, &missing);
+    let write = |name: &str, bytes: &[u8]| {
+        let p = dir.join(name);
+        crate::store::write(&p, bytes).with_context(|| format!("cannot write {}", p.display()))
+    };
+    write("claim.md", md.as_bytes())?;
+    write("claim.csv", csv(grid, &rows).as_bytes())?;
+    let base = crate::config::Config::load_with(Some(&grid.base), &grid.set)?;
+    let record = ClaimFile {
+        provenance: crate::provenance::Provenance::new(&base, command),
+        grid_file: grid.path.display().to_string(),
+        grid: std::fs::read_to_string(&grid.path).unwrap_or_default(),
+        cells_reported: grid.cells.len() - missing.len(),
+        cells: grid.cells.len(),
+        rows: &rows,
+        not_reported: missing.clone(),
+    };
+    write(
+        "claim.json",
+        serde_json::to_string_pretty(&record)
+            .expect("the claim table serialises")
+            .as_bytes(),
+    )?;
+    let font = crate::eval::plot::resolve_font(&crate::eval::FontSource::Auto);
+    for axis in 0..grid.axes.len() {
+        let fig = axis_figure(grid, axis, &rows);
+        let name = format!("axis_{}", grid.axes[axis].name);
+        write(
+            &format!("{name}.svg"),
+            crate::eval::plot::render_svg(&fig)?.as_bytes(),
+        )?;
+        let png = crate::eval::plot::render_png(&fig, font.as_ref().map(|(f, _)| f.as_str()))?;
+        write(&format!("{name}.png"), &png)?;
+    }
+    Ok(Written {
+        dir,
+        cells_reported: grid.cells.len() - missing.len(),
+        markdown: md,
+    })
+}
