@@ -8,7 +8,9 @@
 #    their config, state and logs in a temporary folder.
 # 2. Submits the smoke experiment with scripts/slurm_submit.sh, waits for its three jobs, and
 #    compares report/table1.csv with `reproduce`'s on the same config (byte for byte); then
-#    `reproduce` on the Slurm-made folder must skip every stage.
+#    `reproduce` on the Slurm-made folder must skip every stage. Then a smoke sweep grid (two
+#    cells) through the same script: claim.csv and each cell's table1.csv must equal a local
+#    `sweep`'s.
 # 3. Longer runs (the smoke config with 3000 episodes): the array tasks get a one-minute time
 #    limit and ask for SIGTERM 20 s before it, so the learning runs are cut off. Each must leave
 #    a checkpoint; the same slurm_submit.sh command then resubmits, each cut-off run must resume
@@ -158,6 +160,34 @@ pass "smoke: table1.csv byte-identical to reproduce's"
 "$B" reproduce --config configs/smoke.toml --out "$work/smoke" >"$work/again.log" 2>&1
 grep -q 'every stage was skipped' "$work/again.log" || fail "reproduce on the Slurm folder: $(cat "$work/again.log")"
 pass "smoke: reproduce on the Slurm-made folder skips every stage"
+
+# 2b. A sweep: a smoke grid (two cells that share the frames, the model and the cacla and
+# random runs) through the same slurm_submit.sh, against `sweep` run here.
+grid="$work/grid.toml"
+cat >"$grid" <<GRID
+base = "$PWD/configs/smoke.toml"
+set = ['reproduce.rewards=["sparse"]']
+[[axis]]
+name = "window"
+key = "agent.icac.average_window"
+values = [2, 20]
+GRID
+t=$(date +%s)
+PREP_SBATCH="--cpus-per-task=$cpus --mem=4G" bash scripts/slurm_submit.sh "$grid" "$work/sweep" |
+  tee "$work/submit.txt"
+# shellcheck disable=SC2046
+wait_jobs $(ids "$work/submit.txt")
+# shellcheck disable=SC2046
+states $(ids "$work/submit.txt") | tee "$work/states.txt"
+all_completed || fail "sweep: not every job completed: $(cat "$work/states.txt")"
+"$B" sweep --grid "$grid" --out "$work/sweep_ref" >"$work/sweep_ref.log" 2>&1 ||
+  fail "sweep $work/sweep_ref: $(tail -n 5 "$work/sweep_ref.log")"
+cmp "$work/sweep/report/claim.csv" "$work/sweep_ref/report/claim.csv" ||
+  fail "claim.csv differs between the Slurm sweep and the local one"
+for cell in window=2 window=20; do
+  same_table "$work/sweep/cells/$cell" "$work/sweep_ref/cells/$cell"
+done
+pass "sweep: $(grep -c ' train-agent ' "$work/sweep/slurm/plan.txt") agent tasks and the report completed in $(($(date +%s) - t)) s; claim.csv and both cells' table1.csv byte-identical to a local sweep's"
 
 # 3. Longer runs, cut off by a one-minute time limit, then resubmitted.
 long=(--set agent.episodes=3000 --set agent.checkpoint_every=100)

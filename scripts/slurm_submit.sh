@@ -4,6 +4,12 @@
 #
 #   scripts/slurm_submit.sh CONFIG OUT [--set KEY=VALUE ...] [sbatch options ...]
 #   scripts/slurm_submit.sh configs/paper.toml runs/paper --partition=short
+#   scripts/slurm_submit.sh configs/claim.toml runs/claim --partition=short   # a sweep grid
+#
+# A grid file (one with [[axis]] tables) submits the whole sweep the same way: prep runs the
+# plan's `reproduce --until sfa` lines (one per SFA model), the array its train-agent lines
+# (every cell's runs), eval its `sweep --report-only` line (each cell's report and the claim
+# table).
 #
 # 1. prep: `sfa-icac reproduce --until sfa`: the frames and the SFA model (skipped when they are
 #    up to date, so a resubmission costs seconds here);
@@ -71,14 +77,25 @@ if [ -n "$busy" ]; then
   exit 1
 fi
 
-"$B" plan --config "$config" "${sets[@]}" --out "$out" --runs-per-process "${RUNS_PER_PROCESS:-1}" \
-  >"$dir/plan.txt.tmp"
+if grep -q '^\[\[axis\]\]' "$config"; then
+  "$B" sweep --grid "$config" "${sets[@]}" --out "$out" --plan \
+    --runs-per-process "${RUNS_PER_PROCESS:-1}" >"$dir/plan.txt.tmp"
+else
+  "$B" plan --config "$config" "${sets[@]}" --out "$out" --runs-per-process "${RUNS_PER_PROCESS:-1}" \
+    >"$dir/plan.txt.tmp"
+fi
 mv "$dir/plan.txt.tmp" "$dir/plan.txt"
 grep ' train-agent ' "$dir/plan.txt" >"$dir/agents.txt"
 tail -n 1 "$dir/plan.txt" >"$dir/eval.txt"
 n=$(wc -l <"$dir/agents.txt")
-# The prep job: reproduce up to the SFA model, with the config and overrides of the plan.
-prep_cmd=$(printf '%q ' "$B" reproduce --config "$config" "${sets[@]}" --out "$out" --until sfa)
+if grep -q '^\[\[axis\]\]' "$config"; then
+  # The prep job: each SFA model's `reproduce --until sfa` line (skipped when up to date).
+  grep ' reproduce ' "$dir/plan.txt" >"$dir/prep.txt"
+  prep_cmd=$(printf '%q ' bash -e "$dir/prep.txt")
+else
+  # The prep job: reproduce up to the SFA model, with the config and overrides of the plan.
+  prep_cmd=$(printf '%q ' "$B" reproduce --config "$config" "${sets[@]}" --out "$out" --until sfa)
+fi
 
 common=(--parsable --comment="$out")
 # shellcheck disable=SC2206  # the *_SBATCH variables are word lists on purpose
@@ -103,7 +120,7 @@ cat <<EOF
 slurm_submit: 3 jobs for $out
   prep   $prep    frames and the SFA model   -> $dir/prep-$prep.out
   agents $agents  $n array tasks, ${MAX_TASKS:-16} at once  -> $dir/agent-${agents}_*.out
-  eval   $evalj   Table 1 and Fig. 2         -> $out/report/index.html
+  eval   $evalj   the report                 -> $out/report/
 watch:   squeue -j $prep,$agents,$evalj      (a job's end state: scontrol show job ID)
 resume:  the same command again (after a time limit, a failure, a cancel)
 EOF

@@ -66,8 +66,8 @@ pub fn run(args: SweepArgs) -> anyhow::Result<ExitCode> {
             });
         let (lines, prep) = sweep_plan(&grid, &args.grid, &args.overrides, &opts, per)?;
         eprintln!(
-            "sweep plan: lines 1-{prep} prepare the frames and SFA models (in order); lines {}-{} \
-             are the runs (any order, in parallel); line {} links and reports",
+            "sweep plan: lines 1-{prep} make the frames and SFA models (before the runs); lines \
+             {}-{} are the runs (any order, in parallel); line {} links and reports",
             prep + 1,
             lines.len() - 1,
             lines.len()

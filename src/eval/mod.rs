@@ -382,6 +382,7 @@ pub fn run_eval(
                     series,
                     x_categories: None,
                     y_range: None,
+                    h_line: None,
                 },
             ));
         }
@@ -440,6 +441,7 @@ pub fn run_eval(
                 series,
                 x_categories: None,
                 y_range: None,
+                h_line: None,
             },
         ));
     }
@@ -480,6 +482,7 @@ pub fn run_eval(
                 series,
                 x_categories: None,
                 y_range: None,
+                h_line: None,
             },
         ));
     }

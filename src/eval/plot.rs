@@ -96,6 +96,8 @@ pub struct Figure {
     pub x_categories: Option<Vec<String>>,
     /// The y range; `None`: the data's, padded.
     pub y_range: Option<(f64, f64)>,
+    /// A horizontal reference line (grey) at this y, e.g. 0.5 = no difference.
+    pub h_line: Option<f64>,
 }
 
 /// Image size in pixels (SVG and PNG).
@@ -251,17 +253,33 @@ fn draw<DB: DrawingBackend>(
         area.draw(&PathElement::new(vec![(x0, t), (x1, t)], grid))
             .map_err(|e| plot_err("grid", e))?;
     }
-    for s in &fig.series {
+    if let Some(y) = fig.h_line.filter(|y| (y0..=y1).contains(y)) {
+        area.draw(&PathElement::new(
+            vec![(x0, y), (x1, y)],
+            RGBColor(120, 120, 120).stroke_width(2),
+        ))
+        .map_err(|e| plot_err("reference line", e))?;
+    }
+    // With categories on x, the series sit side by side around each position (so that equal
+    // values stay visible) and their CIs are error bars.
+    let m = fig.series.len();
+    let dodge = |k: usize| match fig.x_categories {
+        Some(_) if m > 1 => (k as f64 - (m - 1) as f64 / 2.0) * (0.3 / m as f64),
+        _ => 0.0,
+    };
+    for (k, s) in fig.series.iter().enumerate() {
         let c = RGBColor(s.color.0, s.color.1, s.color.2);
         for seg in finite_segments(&s.curve) {
-            if let [i] = seg[..] {
-                // One point: its band is an error bar.
-                let x = i as f64;
-                area.draw(&PathElement::new(
-                    vec![(x, s.curve.low[i]), (x, s.curve.high[i])],
-                    c.stroke_width(2),
-                ))
-                .map_err(|e| plot_err("band", e))?;
+            // A lone point's band, or any band over categories, is an error bar.
+            if seg.len() == 1 || fig.x_categories.is_some() {
+                for &i in &seg {
+                    let x = i as f64 + dodge(k);
+                    area.draw(&PathElement::new(
+                        vec![(x, s.curve.low[i]), (x, s.curve.high[i])],
+                        c.stroke_width(2),
+                    ))
+                    .map_err(|e| plot_err("error bar", e))?;
+                }
                 continue;
             }
             let mut poly: Vec<(f64, f64)> =
@@ -271,10 +289,13 @@ fn draw<DB: DrawingBackend>(
                 .map_err(|e| plot_err("band", e))?;
         }
     }
-    for s in &fig.series {
+    for (k, s) in fig.series.iter().enumerate() {
         let c = RGBColor(s.color.0, s.color.1, s.color.2);
         for seg in finite_segments(&s.curve) {
-            let pts: Vec<(f64, f64)> = seg.iter().map(|&i| (i as f64, s.curve.mean[i])).collect();
+            let pts: Vec<(f64, f64)> = seg
+                .iter()
+                .map(|&i| (i as f64 + dodge(k), s.curve.mean[i]))
+                .collect();
             if fig.x_categories.is_some() {
                 for p in &pts {
                     area.draw(&Circle::new(*p, 5, c.filled()))
@@ -498,6 +519,7 @@ mod tests {
             }],
             x_categories: None,
             y_range: None,
+            h_line: None,
         }
     }
 

@@ -297,6 +297,27 @@ mod tests {
     }
 
     #[test]
+    fn link_puts_the_same_file_under_a_second_name_atomically() {
+        use std::os::unix::fs::MetadataExt;
+        let dir = tempfile::tempdir().unwrap();
+        let from = dir.path().join("a.mcap");
+        write(&from, b"one").unwrap();
+        let to = dir.path().join("sub/b.mcap");
+        write(&to, b"an older file").unwrap();
+        link(&from, &to).unwrap();
+        let ino = |p: &Path| std::fs::metadata(p).unwrap().ino();
+        assert_eq!(ino(&from), ino(&to));
+        assert_eq!(std::fs::read(&to).unwrap(), b"one");
+        // Again: nothing to do, and no temporary file is left anywhere.
+        link(&from, &to).unwrap();
+        assert_eq!(names(dir.path()), ["a.mcap", "sub"]);
+        assert_eq!(names(&dir.path().join("sub")), ["b.mcap"]);
+        // A source that is not there is an error, and `to` is left as it was.
+        assert!(link(&dir.path().join("none"), &to).is_err());
+        assert_eq!(std::fs::read(&to).unwrap(), b"one");
+    }
+
+    #[test]
     fn a_file_appears_under_its_name_only_when_committed() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("sub/out.bin");

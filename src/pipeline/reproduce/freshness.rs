@@ -81,9 +81,8 @@ fn section(t: &toml::Table, name: &str, except: &[&str]) -> Option<toml::Value> 
             continue;
         }
         let parts: Vec<&str> = parts.collect();
-        let Some((last, parents)) = parts.split_last() else {
-            return None;
-        };
+        // `except` naming the whole section: none of it counts.
+        let (last, parents) = parts.split_last()?;
         let mut node = v.as_mut();
         for p in parents {
             node = node
@@ -292,6 +291,50 @@ mod tests {
         assert!(config_difference(&rec, &c, FRAMES_SECTIONS)
             .unwrap()
             .contains("seed"));
+    }
+
+    #[test]
+    fn each_agent_depends_only_on_what_it_reads() {
+        let a = Config::default();
+        let rec = a.to_toml();
+        let mut icac_only = a.clone();
+        icac_only.agent.icac.average_window = 20;
+        icac_only.agent.itm.e_max = 1.0;
+        assert_eq!(config_difference(&rec, &icac_only, CACLA_SECTIONS), None);
+        assert_eq!(config_difference(&rec, &icac_only, RANDOM_SECTIONS), None);
+        let d = config_difference(&rec, &icac_only, AGENT_SECTIONS).unwrap();
+        assert!(d.contains("[agent]"), "{d}");
+        // The learners' shared settings count for cacla, not for random.
+        let mut sigma = a.clone();
+        sigma.agent.cacla.sigma = 0.3;
+        assert!(config_difference(&rec, &sigma, CACLA_SECTIONS).is_some());
+        assert_eq!(config_difference(&rec, &sigma, RANDOM_SECTIONS), None);
+        // The rest of [agent] counts for all of them.
+        let mut episodes = a.clone();
+        episodes.agent.episodes = 7;
+        for agent in AgentKind::ALL {
+            assert!(config_difference(&rec, &episodes, agent_depends(agent)).is_some());
+        }
+        // The key agrees with the difference.
+        for (b, dep) in [
+            (&icac_only, CACLA_SECTIONS),
+            (&icac_only, AGENT_SECTIONS),
+            (&sigma, RANDOM_SECTIONS),
+            (&sigma, CACLA_SECTIONS),
+            (&episodes, FRAMES_SECTIONS),
+        ] {
+            assert_eq!(
+                depends_key(&a, dep) == depends_key(b, dep),
+                config_difference(&rec, b, dep).is_none(),
+                "{dep:?}"
+            );
+        }
+        let mut seed = a.clone();
+        seed.seed = 1;
+        assert_ne!(
+            depends_key(&a, FRAMES_SECTIONS),
+            depends_key(&seed, FRAMES_SECTIONS)
+        );
     }
 
     /// An agent log at `path` made from `cfg`: `written` /episode messages, a record of

@@ -23,9 +23,9 @@ pub use spec::{Axis, Cell, Grid, SweepError};
 
 use crate::agent::AgentKind;
 use crate::pipeline::reproduce::{
-    agent_depends, agent_freshness, agent_runs, depends_key, eval_stage, group_runs, plan,
-    reproduce, run_agents, shell_quote, train_agent_args, write_if_changed, AgentRun, Freshness,
-    Layout, ReproduceOptions, Until, SFA_SECTIONS,
+    agent_depends, agent_freshness, agent_runs, depends_key, eval_stage, group_runs, reproduce,
+    run_agents, shell_quote, train_agent_args, write_if_changed, AgentRun, Freshness, Layout,
+    ReproduceOptions, Until, SFA_SECTIONS,
 };
 use anyhow::Context;
 use std::collections::HashMap;
@@ -335,12 +335,20 @@ pub fn sweep(
     Ok(summary)
 }
 
-/// The sweep as shell lines (`sweep --plan`): for each cell's SFA owner its three preparation
-/// lines (collect, held-out collect, train-sfa) first, then one `train-agent` line per group of
-/// at most `per_process` runs in each owner's folder (any order, in parallel), then one line
-/// that links and reports (`sweep --report-only`). Each line reads the grid's base config with
-/// the cell's `--set` overrides, so it needs no file that an earlier line writes but the frames
-/// and models. Returns (lines, how many are preparation lines).
+fn shell_words(w: &[String]) -> String {
+    w.iter()
+        .map(|x| shell_quote(x))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// The sweep as shell lines (`sweep --plan`): for each cell's SFA owner one preparation line
+/// (`reproduce --until sfa` into its folder: the frames and the model, skipped when up to date)
+/// first, then one `train-agent` line per group of at most `per_process` runs in each owner's
+/// folder (any order, in parallel), then one line that links and reports (`sweep
+/// --report-only`). Each line reads the grid's base config with the cell's `--set` overrides,
+/// so it needs no file that an earlier line writes but the frames and models. Returns (lines,
+/// how many are preparation lines).
 pub fn sweep_plan(
     grid: &Grid,
     grid_arg: &Path,
@@ -361,15 +369,18 @@ pub fn sweep_plan(
         if !sfa_seen.contains(&s) {
             sfa_seen.push(s);
             let owner = &grid.cells[s];
-            let lines = plan(
-                &owner.config,
-                Some(&grid.base),
-                &owner.overrides,
-                &cell_dir(out, owner),
-                &exe,
-                per_process,
-            );
-            prep.extend(lines.into_iter().take(3));
+            let mut w = vec![exe.clone(), "reproduce".into(), "--config".into()];
+            w.push(grid.base.display().to_string());
+            for o in &owner.overrides {
+                w.extend(["--set".to_string(), o.clone()]);
+            }
+            w.extend([
+                "--out".into(),
+                cell_dir(out, owner).display().to_string(),
+                "--until".into(),
+                "sfa".into(),
+            ]);
+            prep.push(shell_words(&w));
         }
         for run in agent_runs(&cell.config) {
             let o = owners.run_owner(i, run.agent);

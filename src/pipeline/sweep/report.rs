@@ -48,6 +48,16 @@ impl Verdict {
         }
     }
 
+    /// As in `claim.csv` and `claim.json`.
+    pub fn key(self) -> &'static str {
+        match self {
+            Verdict::Holds => "holds",
+            Verdict::Reversed => "reversed",
+            Verdict::NotSettled => "not_settled",
+            Verdict::NoData => "no_data",
+        }
+    }
+
     /// For a person.
     pub fn label(self) -> &'static str {
         match self {
@@ -382,7 +392,7 @@ pub fn csv(grid: &Grid, rows: &[Row]) -> String {
         for e in ests {
             cols.extend(num(e));
         }
-        cols.push(format!("{:?}", r.verdict).to_lowercase());
+        cols.push(r.verdict.key().to_string());
         s.push_str(&(cols.join(",") + "\n"));
     }
     s
@@ -414,7 +424,7 @@ pub fn axis_figure(grid: &Grid, axis: usize, rows: &[Row]) -> crate::eval::plot:
         (227, 119, 194),
         (23, 190, 207),
     ];
-    let mut series: Vec<Series> = keys
+    let series: Vec<Series> = keys
         .iter()
         .enumerate()
         .map(|(k, (other, reward))| {
@@ -464,24 +474,15 @@ pub fn axis_figure(grid: &Grid, axis: usize, rows: &[Row]) -> crate::eval::plot:
             }
         })
         .collect();
-    series.push(Series {
-        label: "0.5: no difference".into(),
-        color: (150, 150, 150),
-        curve: Curve {
-            mean: vec![0.5; n],
-            low: vec![0.5; n],
-            high: vec![0.5; n],
-            runs: 0,
-        },
-    });
     Figure {
         title: format!("P(ICAC < CACLA) over {} ({})", ax.name, ax.key),
         x_label: format!("{} ({})", ax.name, ax.key),
         y_label: "P(ICAC takes fewer final steps than CACLA)".into(),
-        note: "final 200 episodes; bars and bands: 95% stratified bootstrap CI; above 0.5: ICAC better".into(),
+        note: "final episodes; bars: 95% stratified bootstrap CI; grey line: 0.5, no difference; above it ICAC is better".into(),
         series,
         x_categories: Some((0..n).map(|j| ax.label(j)).collect()),
         y_range: Some((0.0, 1.0)),
+        h_line: Some(0.5),
     }
 }
 

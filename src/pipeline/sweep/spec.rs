@@ -55,6 +55,7 @@ struct GridFile {
     #[serde(default)]
     set: Vec<String>,
     /// The axes, in order: the first is the outermost (it changes slowest from cell to cell).
+    #[serde(default)]
     axis: Vec<AxisFile>,
 }
 
@@ -259,9 +260,11 @@ impl Grid {
             return Ok(self.cells.iter().collect());
         };
         let n = self.cells.len() as u64;
-        let picked = crate::seed::parse_seed_list(text, n).map_err(|e| SweepError::Invalid {
-            path: self.path.clone(),
-            message: format!("--cells {text}: {e}"),
+        let picked = crate::seed::parse_seed_list(text, MAX_CELLS as u64).map_err(|e| {
+            SweepError::Invalid {
+                path: self.path.clone(),
+                message: format!("--cells {text}: expected cell numbers such as 1-4,7 ({e})"),
+            }
         })?;
         if let Some(bad) = picked.iter().find(|&&i| i == 0 || i > n) {
             return Err(SweepError::Invalid {

@@ -1,0 +1,677 @@
+//! `sweep`: the grid's cells and their folders, what the cells share, resuming after a SIGKILL,
+//! and the claim table's arithmetic on hand-made logs.
+
+mod common;
+
+use common::{bin, records, run_ok, smoke_path};
+use sfa_icac::agent::AgentKind;
+use sfa_icac::pipeline::sweep::report::{collect_rows, write_report, Verdict};
+use sfa_icac::pipeline::sweep::{Grid, Owners, SweepError};
+use std::os::unix::fs::MetadataExt;
+use std::path::{Path, PathBuf};
+
+/// A grid over the smoke config with `axes` (TOML `[[axis]]` tables) and `set`.
+fn grid_text(set: &[&str], axes: &str) -> String {
+    let set: Vec<String> = set.iter().map(|s| format!("{s:?}")).collect();
+    format!(
+        "base = {:?}\nset = [{}]\n{axes}",
+        smoke_path().display().to_string(),
+        set.join(", ")
+    )
+}
+
+const SIGMA_WINDOW: &str = r#"
+[[axis]]
+name = "sigma"
+key = "agent.cacla.sigma"
+values = [1.7189, 0.3]
+[[axis]]
+name = "window"
+key = "agent.icac.average_window"
+values = [2, 20]
+"#;
+
+fn grid(set: &[&str], axes: &str) -> Result<Grid, SweepError> {
+    Grid::from_toml(&grid_text(set, axes), Path::new("test-grid.toml"), &[])
+}
+
+#[test]
+fn a_grid_expands_row_major_into_checked_cells() {
+    let g = grid(&["reproduce.seeds=2"], SIGMA_WINDOW).unwrap();
+    let labels: Vec<&str> = g.cells.iter().map(|c| c.label.as_str()).collect();
+    assert_eq!(
+        labels,
+        [
+            "sigma=1.7189,window=2",
+            "sigma=1.7189,window=20",
+            "sigma=0.3,window=2",
+            "sigma=0.3,window=20"
+        ]
+    );
+    assert_eq!(
+        g.cells.iter().map(|c| c.index).collect::<Vec<_>>(),
+        [1, 2, 3, 4]
+    );
+    let c = &g.cells[2];
+    assert_eq!(c.at, [1, 0]);
+    assert_eq!(c.config.agent.cacla.sigma, 0.3);
+    assert_eq!(c.config.agent.icac.average_window, 2);
+    // The grid's own set applies to every cell, and the base's values stay.
+    assert!(g.cells.iter().all(|c| c.config.reproduce.seeds == 2));
+    assert!(g.cells.iter().all(|c| c.config.collect.steps == 1200));
+    assert_eq!(
+        c.overrides,
+        [
+            "reproduce.seeds=2",
+            "agent.cacla.sigma=0.3",
+            "agent.icac.average_window=2"
+        ]
+    );
+    // A command-line --set comes after the grid's.
+    let g2 = Grid::from_toml(
+        &grid_text(&["reproduce.seeds=2"], SIGMA_WINDOW),
+        Path::new("g.toml"),
+        &["reproduce.seeds=3".into()],
+    )
+    .unwrap();
+    assert!(g2.cells.iter().all(|c| c.config.reproduce.seeds == 3));
+    // Selections.
+    let pick: Vec<usize> = g
+        .select(Some("2-3"))
+        .unwrap()
+        .iter()
+        .map(|c| c.index)
+        .collect();
+    assert_eq!(pick, [2, 3]);
+    assert_eq!(g.select(None).unwrap().len(), 4);
+    let e = g.select(Some("5")).unwrap_err().to_string();
+    assert!(e.contains("--cells 5") && e.contains("1 to 4"), "{e}");
+    let e = g.select(Some("x")).unwrap_err().to_string();
+    assert!(e.contains("--cells x: expected cell numbers"), "{e}");
+    // A base relative to the grid file is found beside it.
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::copy(smoke_path(), dir.path().join("b.toml")).unwrap();
+    let p = dir.path().join("g.toml");
+    std::fs::write(
+        &p,
+        "base = \"b.toml\"\n[[axis]]\nname = \"r\"\nkey = \"task.goal_radius\"\nvalues = [0.1]\n",
+    )
+    .unwrap();
+    let g = Grid::load(&p, &[]).unwrap();
+    assert_eq!(g.cells[0].config.task.goal_radius, 0.1);
+    assert_eq!(g.base, dir.path().join("b.toml"));
+}
+
+#[test]
+fn grid_errors_name_the_file_the_axis_or_the_cell() {
+    let cases: [(&str, &str); 7] = [
+        ("", "no [[axis]]"),
+        (
+            "[[axis]]\nname = \"s\"\nkey = \"agent.cacla.sigma\"\nvalues = []\n",
+            "values = []",
+        ),
+        (
+            "[[axis]]\nname = \"s\"\nkey = \"agent.cacla.sigma\"\nvalues = [1.0]\n[[axis]]\nname = \"s\"\nkey = \"task.goal_radius\"\nvalues = [0.1]\n",
+            "used twice",
+        ),
+        (
+            "[[axis]]\nname = \"a b\"\nkey = \"agent.cacla.sigma\"\nvalues = [1.0]\n",
+            "name: expected",
+        ),
+        (
+            "[[axis]]\nname = \"s\"\nkey = \"agent.cacla.sigma\"\nvalues = [1.0, 1.0]\n",
+            "listed twice",
+        ),
+        (
+            "[[axis]]\nname = \"s\"\nkey = \"agent.cacla.sigma\"\nvalues = [-1.0]\n",
+            "cell s=-1.0",
+        ),
+        (
+            "[[axis]]\nname = \"s\"\nkey = \"agent.cacla.sigmaa\"\nvalues = [1.0]\n",
+            "sigmaa",
+        ),
+    ];
+    for (axes, want) in cases {
+        let e = grid(&[], axes).unwrap_err().to_string();
+        assert!(
+            e.contains("test-grid.toml") && e.contains(want),
+            "{axes:?}: {e}"
+        );
+    }
+    let e = Grid::from_toml("base = 3", Path::new("x.toml"), &[])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("x.toml"), "{e}");
+    let e = Grid::load(Path::new("/no/such/grid.toml"), &[])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("/no/such/grid.toml"), "{e}");
+    // A huge grid is refused before any config is built.
+    let values: Vec<String> = (0..200)
+        .map(|i| format!("{}", 0.01 + i as f64 * 0.001))
+        .collect();
+    let axes = format!(
+        "[[axis]]\nname = \"a\"\nkey = \"task.goal_radius\"\nvalues = [{0}]\n[[axis]]\nname = \"b\"\nkey = \"agent.cacla.sigma\"\nvalues = [{0}]\n",
+        values.join(", ")
+    );
+    let e = grid(&[], &axes).unwrap_err().to_string();
+    assert!(e.contains("40000 cells"), "{e}");
+}
+
+#[test]
+fn owners_share_frames_models_and_runs_only_where_their_values_agree() {
+    let axes = r#"
+[[axis]]
+name = "radius"
+key = "task.goal_radius"
+values = [0.33, 0.08]
+[[axis]]
+name = "sigma"
+key = "agent.cacla.sigma"
+values = [1.7189, 0.3]
+[[axis]]
+name = "window"
+key = "agent.icac.average_window"
+values = [2, 20]
+"#;
+    let g = grid(&[], axes).unwrap();
+    let o = Owners::of(&g);
+    // No axis touches the frames or the model: one set for all 8 cells.
+    assert_eq!(o.sfa, vec![0; 8]);
+    for (i, cell) in g.cells.iter().enumerate() {
+        let (radius, sigma, _window) = (cell.at[0], cell.at[1], cell.at[2]);
+        // icac reads every axis: its runs are its own.
+        assert_eq!(o.run_owner(i, AgentKind::Icac), i);
+        // cacla ignores the window: the first cell of the same radius and sigma.
+        assert_eq!(o.run_owner(i, AgentKind::Cacla), radius * 4 + sigma * 2);
+        // random ignores sigma and window: the first cell of the same radius.
+        assert_eq!(o.run_owner(i, AgentKind::Random), radius * 4);
+    }
+    // An axis of the SFA network or of the held-out walk: a model per value.
+    for key in ["sfa.noise_std", "collect.heldout_steps"] {
+        let value = if key.starts_with("sfa") {
+            "[0.05, 0.1]"
+        } else {
+            "[600, 300]"
+        };
+        let axes =
+            format!("[[axis]]\nname = \"x\"\nkey = \"{key}\"\nvalues = {value}\n{SIGMA_WINDOW}");
+        let g = grid(&[], &axes).unwrap();
+        let o = Owners::of(&g);
+        assert_eq!(o.sfa, [0, 0, 0, 0, 4, 4, 4, 4], "{key}");
+        // The learners' runs do not cross models; random's do (it sees neither frames nor
+        // features).
+        assert_eq!(o.run_owner(5, AgentKind::Cacla), 4, "{key}");
+        assert_eq!(o.run_owner(5, AgentKind::Random), 0, "{key}");
+    }
+    // The seed enters everything.
+    let g = grid(
+        &[],
+        "[[axis]]\nname = \"seed\"\nkey = \"seed\"\nvalues = [0, 5]\n",
+    )
+    .unwrap();
+    let o = Owners::of(&g);
+    assert_eq!(o.sfa, [0, 1]);
+    assert_eq!(o.run_owner(1, AgentKind::Random), 1);
+}
+
+/// `sfa-icac sweep` on a grid file written into `dir`.
+fn sweep(dir: &Path, out: &Path, set: &[&str], axes: &str) -> std::process::Command {
+    let g = dir.join("grid.toml");
+    std::fs::write(&g, grid_text(set, axes)).unwrap();
+    let mut c = bin();
+    c.args(["sweep", "--grid"])
+        .arg(&g)
+        .arg("--out")
+        .arg(out)
+        .args(["--jobs", "2"]);
+    c
+}
+
+fn inode(p: &Path) -> u64 {
+    std::fs::metadata(p)
+        .unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+        .ino()
+}
+
+#[test]
+fn a_sweep_makes_a_folder_per_cell_and_makes_what_cells_share_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let set = ["reproduce.seeds=1", "reproduce.rewards=[\"sparse\"]"];
+    let text = run_ok(&mut sweep(dir.path(), &out, &set, SIGMA_WINDOW));
+    let cells = out.join("cells");
+    let names = common::files(&cells);
+    assert_eq!(
+        names,
+        [
+            "sigma=0.3,window=2",
+            "sigma=0.3,window=20",
+            "sigma=1.7189,window=2",
+            "sigma=1.7189,window=20"
+        ]
+    );
+    let cell = |label: &str| cells.join(label);
+    for n in &names {
+        let c = cell(n);
+        for f in ["config.toml", "report/table1.md", "report/aggregate.json"] {
+            assert!(c.join(f).is_file(), "{n}: no {f}");
+        }
+        // Each cell's config is its reading.
+        let cfg = sfa_icac::config::Config::load(Some(&c.join("config.toml"))).unwrap();
+        assert_eq!(
+            format!(
+                "sigma={},window={}",
+                cfg.agent.cacla.sigma, cfg.agent.icac.average_window
+            ),
+            *n
+        );
+        for a in ["random", "cacla", "icac"] {
+            assert!(
+                c.join(format!("agents/{a}_sparse_s0.mcap")).is_file(),
+                "{n}: {a}"
+            );
+        }
+    }
+    // One set of frames and one model, in the first cell's folder.
+    let first = cell("sigma=1.7189,window=2");
+    for n in &names[..] {
+        let has = cell(n).join("sfa.model").exists() || cell(n).join("frames.mcap").exists();
+        assert_eq!(has, cell(n) == first, "{n}");
+    }
+    // Runs made once: cacla where sigma first appears, random in the first cell, icac in each.
+    let log = |c: &str, a: &str| cell(c).join(format!("agents/{a}_sparse_s0.mcap"));
+    assert_eq!(
+        inode(&log("sigma=1.7189,window=20", "cacla")),
+        inode(&log("sigma=1.7189,window=2", "cacla"))
+    );
+    assert_eq!(
+        inode(&log("sigma=0.3,window=20", "cacla")),
+        inode(&log("sigma=0.3,window=2", "cacla"))
+    );
+    assert_ne!(
+        inode(&log("sigma=0.3,window=2", "cacla")),
+        inode(&log("sigma=1.7189,window=2", "cacla"))
+    );
+    for n in &names {
+        assert_eq!(
+            inode(&log(n, "random")),
+            inode(&log("sigma=1.7189,window=2", "random"))
+        );
+    }
+    let icac: std::collections::HashSet<u64> =
+        names.iter().map(|n| inode(&log(n, "icac"))).collect();
+    assert_eq!(icac.len(), 4);
+    // 1 random + 2 cacla + 4 icac runs were started, no more (one line each when run alone).
+    assert_eq!(text.matches("runs (not there yet)").count(), 7, "{text}");
+    // The report across the cells: a row per cell, a figure per axis.
+    let report = out.join("report");
+    let md = std::fs::read_to_string(report.join("claim.md")).unwrap();
+    assert_eq!(md.matches("| sparse | 0 |").count(), 4, "{md}");
+    let csv = std::fs::read_to_string(report.join("claim.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 5, "{csv}");
+    for f in [
+        "axis_sigma.svg",
+        "axis_sigma.png",
+        "axis_window.svg",
+        "claim.json",
+    ] {
+        assert!(report.join(f).is_file(), "no {f}");
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(report.join("claim.json")).unwrap()).unwrap();
+    assert_eq!(
+        json["provenance"]["git_revision"],
+        sfa_icac::provenance::GIT_REVISION
+    );
+    assert_eq!(json["cells_reported"], 4);
+    // Again: everything is up to date, nothing starts.
+    let again = run_ok(&mut sweep(dir.path(), &out, &set, SIGMA_WINDOW));
+    assert!(
+        !again.contains("starting cacla") && !again.contains("starting icac"),
+        "{again}"
+    );
+    assert_eq!(again.matches("report up to date").count(), 4, "{again}");
+    // The plan: one preparation line (one model), a train-agent line per owner's group, the
+    // report line last.
+    let plan = run_ok(sweep(dir.path(), &out, &set, SIGMA_WINDOW).arg("--plan"));
+    let lines: Vec<&str> = plan.lines().collect();
+    assert!(
+        lines[0].contains(" reproduce ")
+            && lines[0].ends_with("sigma=1.7189,window=2 --until sfa")
+            && lines[1].contains(" train-agent "),
+        "{plan}"
+    );
+    // Run as a shell would, the preparation line finds the model up to date.
+    let o = run_ok(std::process::Command::new("bash").args(["-c", lines[0]]));
+    assert!(
+        o.contains("every stage was skipped") || o.contains("stopped after train-sfa"),
+        "{o}"
+    );
+    assert!(o.contains("train-sfa: skipped"), "{o}");
+    assert!(lines.last().unwrap().ends_with("--report-only"), "{plan}");
+    let runs: Vec<&&str> = lines
+        .iter()
+        .filter(|l| l.contains(" train-agent "))
+        .collect();
+    let in_runs: usize = runs
+        .iter()
+        .map(|l| {
+            l.split("--agent ")
+                .nth(1)
+                .unwrap()
+                .split(' ')
+                .next()
+                .unwrap()
+                .split(',')
+                .count()
+        })
+        .sum();
+    assert_eq!(in_runs, 7, "{plan}");
+    assert!(runs
+        .iter()
+        .all(|l| l.contains("--resume") && l.contains("--set agent.icac.average_window=")));
+}
+
+#[test]
+fn a_cacla_run_ignores_icac_settings_and_a_random_run_the_learners() {
+    // What lets the sweep share them: the same records (but the recorded config).
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path();
+    run_ok(
+        bin()
+            .args(["reproduce", "--config"])
+            .arg(smoke_path())
+            .args(["--until", "sfa", "--out"])
+            .arg(out.join("prep")),
+    );
+    let run = |agent: &str, set: &str, name: &str| -> PathBuf {
+        let log = out.join(format!("{name}.mcap"));
+        run_ok(
+            bin()
+                .args(["train-agent", "--config"])
+                .arg(smoke_path())
+                .args([
+                    "--agent", agent, "--reward", "sparse", "--set", set, "--sfa",
+                ])
+                .arg(out.join("prep/sfa.model"))
+                .arg("--out")
+                .arg(&log),
+        );
+        log
+    };
+    let a = run("cacla", "agent.icac.average_window=2", "a");
+    let b = run("cacla", "agent.icac.average_window=20", "b");
+    let c = run("cacla", "agent.itm.e_max=1.0", "c");
+    assert_eq!(records(&a), records(&b));
+    assert_eq!(records(&a), records(&c));
+    let r1 = run("random", "agent.cacla.sigma=0.3", "r1");
+    let r2 = run("random", "agent.cacla.sigma=1.7189", "r2");
+    assert_eq!(records(&r1), records(&r2));
+    // ... while icac does read the window (else the axis would measure nothing).
+    let i1 = run("icac", "agent.icac.average_window=2", "i1");
+    let i2 = run("icac", "agent.icac.average_window=20", "i2");
+    assert_ne!(records(&i1), records(&i2));
+}
+
+/// A log's messages as [`records`] gives them.
+type Records = Vec<(String, u64, String)>;
+
+/// Every complete log under `dir/cells`, by path relative to it, with its records.
+fn all_records(out: &Path) -> Vec<(String, Records)> {
+    let cells = out.join("cells");
+    let mut v = Vec::new();
+    for cell in common::files(&cells) {
+        let agents = cells.join(&cell).join("agents");
+        for f in common::files(&agents) {
+            if f.ends_with(".mcap") && !f.starts_with('.') {
+                v.push((format!("{cell}/{f}"), records(&agents.join(&f))));
+            }
+        }
+    }
+    v
+}
+
+#[test]
+fn a_sigkilled_sweep_resumes_to_the_records_of_an_uninterrupted_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let set = [
+        "reproduce.seeds=2",
+        "reproduce.rewards=[\"sparse\"]",
+        "agent.episodes=40",
+        "agent.checkpoint_every=5",
+    ];
+    let axes =
+        "[[axis]]\nname = \"window\"\nkey = \"agent.icac.average_window\"\nvalues = [2, 20]\n";
+    let reference = dir.path().join("reference");
+    run_ok(&mut sweep(dir.path(), &reference, &set, axes));
+    let out = dir.path().join("killed");
+    let mut parent = sweep(dir.path(), &out, &set, axes)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Once the first cell's runs have started, kill the sweep outright.
+    let agents = out.join("cells/window=2/agents");
+    let t0 = std::time::Instant::now();
+    while !std::fs::read_dir(&agents).is_ok_and(|d| d.count() >= 2) {
+        assert!(t0.elapsed().as_secs() < 300, "no run started");
+        assert!(
+            parent.try_wait().unwrap().is_none(),
+            "the sweep ended early"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    parent.kill().unwrap();
+    parent.wait().unwrap();
+    // Its children checkpoint and exit (parent-death SIGTERM); wait for them.
+    let t0 = std::time::Instant::now();
+    while std::fs::read_dir("/proc").unwrap().any(|e| {
+        std::fs::read(e.unwrap().path().join("cmdline"))
+            .is_ok_and(|c| String::from_utf8_lossy(&c).contains(&*out.to_string_lossy()))
+    }) {
+        assert!(t0.elapsed().as_secs() < 60, "children still running");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    assert!(
+        !out.join("report/claim.md").exists(),
+        "killed before the end, yet the claim table is there"
+    );
+    let text = run_ok(&mut sweep(dir.path(), &out, &set, axes));
+    // The killed runs continue from their checkpoints, not from the start.
+    assert!(text.contains(" resumes (it was interrupted"), "{text}");
+    let (a, b) = (all_records(&out), all_records(&reference));
+    assert_eq!(
+        a.len(),
+        2 * 3 * 2,
+        "{:?}",
+        a.iter().map(|x| &x.0).collect::<Vec<_>>()
+    );
+    assert_eq!(
+        a.iter().map(|x| &x.0).collect::<Vec<_>>(),
+        b.iter().map(|x| &x.0).collect::<Vec<_>>()
+    );
+    for ((name, ra), (_, rb)) in a.iter().zip(&b) {
+        assert!(
+            ra == rb,
+            "{name}: records differ from the uninterrupted sweep's"
+        );
+    }
+    assert_eq!(
+        std::fs::read_to_string(out.join("report/claim.csv")).unwrap(),
+        std::fs::read_to_string(reference.join("report/claim.csv")).unwrap()
+    );
+}
+
+/// A hand-made complete log of `agent` (sparse, seed `seed`): every episode takes `steps`
+/// steps with an oracle of `oracle` steps; `greedy_reached` of 4 test episodes reach the goal.
+fn hand_log(
+    path: &Path,
+    cfg: &sfa_icac::config::Config,
+    agent: AgentKind,
+    seed: u64,
+    steps: u64,
+    oracle: u64,
+    greedy_reached: usize,
+) {
+    use sfa_icac::log::messages::EPISODE_SCHEMA;
+    use sfa_icac::log::{EpisodeRecord, LogWriter, TOPIC_EPISODE, TOPIC_GREEDY_EPISODE};
+    use sfa_icac::provenance::{AgentRecord, Output, Provenance};
+    let mut cfg = cfg.clone();
+    cfg.seed = seed;
+    let mut w = LogWriter::create(path, Provenance::new(&cfg, "hand-made")).unwrap();
+    w.add_channel(TOPIC_EPISODE, "sfa_icac.Episode", EPISODE_SCHEMA)
+        .unwrap();
+    w.add_channel(TOPIC_GREEDY_EPISODE, "sfa_icac.Episode", EPISODE_SCHEMA)
+        .unwrap();
+    let ep = |i: u64, steps: u64, reached: bool| EpisodeRecord {
+        episode: i,
+        extrinsic_return: if reached { 10.0 } else { 0.0 },
+        steps,
+        reached,
+        mean_intrinsic: 0.0,
+        itm_nodes: 0,
+        final_distance: 0.0,
+        oracle_steps: Some(oracle),
+        wall_time: 0.0,
+    };
+    for i in 0..4 {
+        w.write_json(TOPIC_EPISODE, i, &ep(i, steps, true)).unwrap();
+    }
+    for i in 0..4u64 {
+        w.write_json(
+            TOPIC_GREEDY_EPISODE,
+            4 + i,
+            &ep(i, 7, (i as usize) < greedy_reached),
+        )
+        .unwrap();
+    }
+    let record = AgentRecord {
+        agent,
+        reward: sfa_icac::task::RewardKind::Sparse,
+        observation: None,
+        episodes_requested: 4,
+        episodes: 4,
+        sfa_model: None,
+        sfa_model_hash: None,
+        greedy_episodes: 4,
+        greedy_mean_steps: Some(7.0),
+        error: None,
+    };
+    w.finish(true, Output::Agent(record)).unwrap();
+}
+
+#[test]
+fn the_claim_table_is_the_arithmetic_of_the_cells_logs() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let axes =
+        "[[axis]]\nname = \"window\"\nkey = \"agent.icac.average_window\"\nvalues = [2, 20, 40]\n";
+    let g = grid(
+        &["reproduce.seeds=4", "reproduce.rewards=[\"sparse\"]"],
+        axes,
+    )
+    .unwrap();
+    // Cell 1: ICAC 10-40 steps, CACLA 15-45; cell 2: ICAC far ahead; cell 3: behind; each
+    // run's steps the same in every episode (so its final score is that number).
+    let steps: [[[u64; 4]; 3]; 3] = [
+        [[100; 4], [15, 25, 35, 45], [10, 20, 30, 40]],
+        [[100; 4], [50, 51, 52, 53], [10, 11, 12, 13]],
+        [[100; 4], [10, 11, 12, 13], [50, 51, 52, 53]],
+    ];
+    for (c, cell) in g.cells.iter().enumerate() {
+        let agents = out.join("cells").join(&cell.label).join("agents");
+        for (k, agent) in AgentKind::ALL.into_iter().enumerate() {
+            for s in 0..4u64 {
+                let reached = [4, 2, 2, 0][s as usize];
+                hand_log(
+                    &agents.join(format!("{agent}_sparse_s{s}.mcap")),
+                    &cell.config,
+                    agent,
+                    s,
+                    steps[c][k][s as usize],
+                    5,
+                    reached,
+                );
+            }
+        }
+        // Before its report is written a cell does not count.
+        if c < 2 {
+            sfa_icac::eval::run_eval(
+                &agents,
+                &agents.parent().unwrap().join("report"),
+                &Default::default(),
+            )
+            .unwrap();
+        }
+    }
+    let (rows, missing) = collect_rows(&g, &out).unwrap();
+    assert_eq!(missing, ["3 window=40"]);
+    assert_eq!(rows.len(), 2);
+    let (icac, cacla, random) = (2, 1, 0);
+    let r = &rows[0];
+    assert_eq!(
+        (r.cell, r.values.clone(), r.seeds.as_str()),
+        (1, vec!["2".to_string()], "0-3")
+    );
+    assert_eq!(r.runs, [4, 4, 4]);
+    // IQM of 4 runs: the mean of the middle two.
+    assert_eq!(r.iqm[icac].unwrap().value, 25.0);
+    assert_eq!(r.iqm[cacla].unwrap().value, 30.0);
+    assert_eq!(r.iqm[random].unwrap().value, 100.0);
+    // P(ICAC < CACLA): pairs (4 + 3 + 2 + 1) of 16.
+    let p = r.p_icac_cacla.unwrap();
+    assert_eq!(p.value, 10.0 / 16.0);
+    let ci = p.ci.unwrap();
+    assert!(ci.low < 0.5 && ci.high > 0.5, "{ci:?}");
+    assert_eq!(r.verdict, Verdict::NotSettled);
+    assert_eq!(r.p_icac_random.unwrap().value, 1.0);
+    // Test episodes: 4, 2, 2 and 0 of 4 reached.
+    assert_eq!(r.reach[icac].unwrap().value, 0.5);
+    // Steps over the oracle's 5: 2, 4, 6, 8.
+    assert_eq!(r.oracle_ratio[icac].unwrap().value, 5.0);
+    let r2 = &rows[1];
+    assert_eq!(r2.p_icac_cacla.unwrap().value, 1.0);
+    assert_eq!(r2.verdict, Verdict::Holds);
+    // Cell 3 reported: the claim is reversed there.
+    let agents = out.join("cells/window=40/agents");
+    sfa_icac::eval::run_eval(
+        &agents,
+        &agents.parent().unwrap().join("report"),
+        &Default::default(),
+    )
+    .unwrap();
+    let w = write_report(&g, &out, "test").unwrap();
+    assert_eq!(w.cells_reported, 3);
+    let (rows, _) = collect_rows(&g, &out).unwrap();
+    assert_eq!(rows[2].p_icac_cacla.unwrap().value, 0.0);
+    assert_eq!(rows[2].verdict, Verdict::Reversed);
+    assert!(
+        w.markdown
+            .contains("holds in 1, is reversed in 1, not settled in 1"),
+        "{}",
+        w.markdown
+    );
+    let csv = std::fs::read_to_string(out.join("report/claim.csv")).unwrap();
+    let line1: Vec<&str> = csv.lines().nth(1).unwrap().split(',').collect();
+    assert_eq!(line1[..4], ["1", "2", "sparse", "\"0-3\""]);
+    // iqm random, cacla, icac (value, low, high each), then P(ICAC < CACLA).
+    assert_eq!(
+        (line1[4], line1[7], line1[10], line1[13]),
+        ("100", "30", "25", "0.625")
+    );
+    assert_eq!(*line1.last().unwrap(), "not_settled");
+    // A log changed after the report: that cell no longer counts until it is reported again.
+    hand_log(
+        &agents.join("icac_sparse_s0.mcap"),
+        &g.cells[2].config,
+        AgentKind::Icac,
+        0,
+        1,
+        5,
+        4,
+    );
+    let (_, missing) = collect_rows(&g, &out).unwrap();
+    assert_eq!(missing, ["3 window=40"]);
+}
