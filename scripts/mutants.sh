@@ -6,6 +6,8 @@
 #   MUTANTS_SHARD=1/4 bash scripts/mutants.sh    # one shard of each group (e.g. across machines)
 #   MUTANTS_ITERATE=1 bash scripts/mutants.sh ... # retest only what the last run did not catch
 #   MUTANTS_RE='fn dots|fn sums' bash scripts/mutants.sh src/agent/mlp.rs  # only mutants matching
+#   git diff REV > d.diff; MUTANTS_IN_DIFF=d.diff bash scripts/mutants.sh ...   # only changed lines
+#   MUTANTS_TESTS='a_grid owners' bash scripts/mutants.sh ...  # only tests whose names match
 #
 # Each group runs cargo-mutants on its files with the test targets that exercise them (not the
 # whole suite: the four slow end-to-end targets alone take ~90 s per mutant). A mutant that only
@@ -41,6 +43,7 @@ groups=(
   "sfa|src/sfa/linear.rs src/sfa/expand.rs src/sfa/node.rs src/sfa/network.rs|--lib --test sfa_linear --test sfa_network --test sfa_model_file --test sfa_forward_alloc"
   "store|src/store/mod.rs src/store/container.rs src/provenance.rs src/log/mod.rs src/log/recover.rs|--lib --test sfa_model_file --test agent_checkpoint --test eval_pipeline --test collect --test bad_inputs"
   "freshness|src/pipeline/reproduce/freshness.rs|--lib --test reproduce"
+  "sweep|src/pipeline/sweep/spec.rs src/pipeline/sweep/report.rs src/pipeline/sweep/mod.rs|--lib --test sweep"
 )
 
 wanted=("$@")
@@ -65,6 +68,10 @@ for g in "${groups[@]}"; do
   [ -n "${MUTANTS_SHARD:-}" ] && shard=(--shard "$MUTANTS_SHARD")
   [ -n "${MUTANTS_ITERATE:-}" ] && shard+=(--iterate)
   [ -n "${MUTANTS_RE:-}" ] && shard+=(--re "$MUTANTS_RE")
+  [ -n "${MUTANTS_IN_DIFF:-}" ] && shard+=(--in-diff "$MUTANTS_IN_DIFF")
+  filters=()
+  # shellcheck disable=SC2206  # a word list on purpose
+  [ -n "${MUTANTS_TESTS:-}" ] && filters=(-- -- ${MUTANTS_TESTS})  # cargo test -- NAME ...
   # --cargo-arg reaches the build phase too (`cargo test --no-run`), so only these targets are
   # built for each mutant; arguments after `--` would reach the test phase alone.
   targets=()
@@ -76,7 +83,7 @@ for g in "${groups[@]}"; do
   mkdir -p "$out"
   # Exit 2 = some mutants missed, 3 = some timed out: reported below, not a failure of the run.
   cargo mutants --no-shuffle "${fargs[@]}" "${shard[@]}" -o "$out" --timeout-multiplier 3 \
-    "${targets[@]}" || { rc=$?; [ $rc -eq 2 ] || [ $rc -eq 3 ] || exit $rc; }
+    "${targets[@]}" "${filters[@]}" || { rc=$?; [ $rc -eq 2 ] || [ $rc -eq 3 ] || exit $rc; }
   ran+=("$name")
 done
 

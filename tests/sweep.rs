@@ -566,8 +566,9 @@ fn hand_log(
 fn the_claim_table_is_the_arithmetic_of_the_cells_logs() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
+    // Listed out of order: the figure sorts the values, the table keeps the grid's order.
     let axes =
-        "[[axis]]\nname = \"window\"\nkey = \"agent.icac.average_window\"\nvalues = [2, 20, 40]\n";
+        "[[axis]]\nname = \"window\"\nkey = \"agent.icac.average_window\"\nvalues = [20, 2, 40]\n";
     let g = grid(
         &["reproduce.seeds=4", "reproduce.rewards=[\"sparse\"]"],
         axes,
@@ -613,7 +614,7 @@ fn the_claim_table_is_the_arithmetic_of_the_cells_logs() {
     let r = &rows[0];
     assert_eq!(
         (r.cell, r.values.clone(), r.seeds.as_str()),
-        (1, vec!["2".to_string()], "0-3")
+        (1, vec!["20".to_string()], "0-3")
     );
     assert_eq!(r.runs, [4, 4, 4]);
     // IQM of 4 runs: the mean of the middle two.
@@ -655,13 +656,23 @@ fn the_claim_table_is_the_arithmetic_of_the_cells_logs() {
     );
     let csv = std::fs::read_to_string(out.join("report/claim.csv")).unwrap();
     let line1: Vec<&str> = csv.lines().nth(1).unwrap().split(',').collect();
-    assert_eq!(line1[..4], ["1", "2", "sparse", "\"0-3\""]);
+    assert_eq!(line1[..4], ["1", "20", "sparse", "\"0-3\""]);
     // iqm random, cacla, icac (value, low, high each), then P(ICAC < CACLA).
     assert_eq!(
         (line1[4], line1[7], line1[10], line1[13]),
         ("100", "30", "25", "0.625")
     );
     assert_eq!(*line1.last().unwrap(), "not_settled");
+    // The figure of the axis: P(ICAC < CACLA) per value, the values in increasing order.
+    let fig = sfa_icac::pipeline::sweep::report::axis_figure(&g, 0, &rows);
+    assert_eq!(
+        fig.x_categories.as_deref(),
+        Some(&["2".to_string(), "20".into(), "40".into()][..])
+    );
+    assert_eq!(fig.series.len(), 1);
+    assert_eq!(fig.series[0].curve.mean, [1.0, 0.625, 0.0]);
+    assert!(fig.series[0].curve.low[1] < 0.5 && fig.series[0].curve.high[1] > 0.5);
+    assert_eq!(fig.h_line, Some(0.5));
     // A log changed after the report: that cell no longer counts until it is reported again.
     hand_log(
         &agents.join("icac_sparse_s0.mcap"),

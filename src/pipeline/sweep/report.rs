@@ -288,7 +288,7 @@ pub fn markdown(grid: &Grid, rows: &[Row], missing: &[String]) -> String {
         String::from("# Where the paper's claim holds: ICAC against CACLA, reading by reading\n\n");
     s.push_str(&format!(
         "Grid {} (base {}). Final steps: each run's mean steps per episode over its last {} \
-         episodes (fewer is better); IQM over runs with 95% stratified percentile bootstrap \
+         episodes (all, if it has fewer; fewer steps are better); IQM over runs with 95% stratified percentile bootstrap \
          CIs; P(ICAC < CACLA): the probability that an ICAC run takes fewer final steps than a \
          CACLA run (ties half), with its bootstrap CI. The claim (ICAC learns faster than \
          CACLA) holds in a cell when that CI lies above 0.5, is reversed when it lies below, \
@@ -405,6 +405,13 @@ pub fn axis_figure(grid: &Grid, axis: usize, rows: &[Row]) -> crate::eval::plot:
     use crate::eval::plot::{Figure, Series};
     let ax = &grid.axes[axis];
     let n = ax.values.len();
+    // x positions in increasing order of the values when they are all numbers (the grid lists
+    // them in the order they run), else in grid order.
+    let mut order: Vec<usize> = (0..n).collect();
+    let numbers: Option<Vec<f64>> = (0..n).map(|j| ax.label(j).parse::<f64>().ok()).collect();
+    if let Some(v) = &numbers {
+        order.sort_by(|&a, &b| v[a].total_cmp(&v[b]));
+    }
     // Lines keyed by the other axes' values and the reward, in order of first appearance.
     let mut keys: Vec<(Vec<String>, RewardKind)> = Vec::new();
     for r in rows {
@@ -440,7 +447,7 @@ pub fn axis_figure(grid: &Grid, axis: usize, rows: &[Row]) -> crate::eval::plot:
                 o == *other && r.reward == *reward
             }) {
                 let j = (0..n)
-                    .find(|&j| ax.label(j) == r.values[axis])
+                    .find(|&x| ax.label(order[x]) == r.values[axis])
                     .expect("a row's value is one of its axis's");
                 if let Some(e) = &r.p_icac_cacla {
                     curve.mean[j] = e.value;
@@ -480,7 +487,7 @@ pub fn axis_figure(grid: &Grid, axis: usize, rows: &[Row]) -> crate::eval::plot:
         y_label: "P(ICAC takes fewer final steps than CACLA)".into(),
         note: "final episodes; bars: 95% stratified bootstrap CI; grey line: 0.5, no difference; above it ICAC is better".into(),
         series,
-        x_categories: Some((0..n).map(|j| ax.label(j)).collect()),
+        x_categories: Some(order.iter().map(|&j| ax.label(j)).collect()),
         y_range: Some((0.0, 1.0)),
         h_line: Some(0.5),
     }
