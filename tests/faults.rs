@@ -9,7 +9,7 @@ use std::path::Path;
 use std::process::Command;
 
 mod common;
-use common::{bin, files, records, run_ok, smoke_path};
+use common::{bin, files, records, run_ok, sigkill_once_runs_started, smoke_path};
 
 fn train_agent(out: &Path) -> Command {
     let mut c = bin();
@@ -185,21 +185,6 @@ fn reproduce(out: &Path) -> Command {
     c
 }
 
-/// Processes whose command line mentions `needle` (other than this test).
-fn processes_mentioning(needle: &str) -> Vec<u32> {
-    let me = std::process::id();
-    std::fs::read_dir("/proc")
-        .unwrap()
-        .filter_map(|e| e.ok()?.file_name().to_str()?.parse::<u32>().ok())
-        .filter(|&pid| pid != me)
-        .filter(|pid| {
-            std::fs::read(format!("/proc/{pid}/cmdline"))
-                .map(|c| String::from_utf8_lossy(&c).contains(needle))
-                .unwrap_or(false)
-        })
-        .collect()
-}
-
 #[test]
 fn sigkill_of_the_reproduce_parent_leaves_no_orphan_and_a_rerun_gives_the_same_table() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
@@ -212,31 +197,15 @@ fn sigkill_of_the_reproduce_parent_leaves_no_orphan_and_a_rerun_gives_the_same_t
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    // Once the agent runs have started (their console logs appear), kill the parent outright.
+    // Once the agent runs have started (their console logs appear), kill the parent outright;
+    // its children get SIGTERM from the kernel: they checkpoint, close their logs and exit.
     let agents = out.join("agents");
-    let t0 = std::time::Instant::now();
-    while !std::fs::read_dir(&agents).is_ok_and(|d| d.count() >= 2) {
-        assert!(t0.elapsed().as_secs() < 300, "no agent run started");
-        assert!(
-            parent.try_wait().unwrap().is_none(),
-            "reproduce ended early"
-        );
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
-    std::thread::sleep(std::time::Duration::from_millis(300));
-    parent.kill().unwrap();
-    parent.wait().unwrap();
-    // Its children got SIGTERM from the kernel: they checkpoint, close their logs and exit.
-    let needle = out.to_string_lossy().into_owned();
-    let t0 = std::time::Instant::now();
-    while !processes_mentioning(&needle).is_empty() {
-        assert!(
-            t0.elapsed().as_secs() < 30,
-            "orphans still running: {:?}",
-            processes_mentioning(&needle)
-        );
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    }
+    sigkill_once_runs_started(
+        &mut parent,
+        &agents,
+        std::time::Duration::from_millis(300),
+        &out,
+    );
     // They stopped, not ran on to the end: the interrupted runs left checkpoints.
     let checkpoints = std::fs::read_dir(&agents)
         .unwrap()

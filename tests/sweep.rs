@@ -453,27 +453,12 @@ fn a_sigkilled_sweep_resumes_to_the_records_of_an_uninterrupted_one() {
         .unwrap();
     // Once the first cell's runs have started, kill the sweep outright.
     let agents = out.join("cells/window=2/agents");
-    let t0 = std::time::Instant::now();
-    while !std::fs::read_dir(&agents).is_ok_and(|d| d.count() >= 2) {
-        assert!(t0.elapsed().as_secs() < 300, "no run started");
-        assert!(
-            parent.try_wait().unwrap().is_none(),
-            "the sweep ended early"
-        );
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
-    std::thread::sleep(std::time::Duration::from_millis(500));
-    parent.kill().unwrap();
-    parent.wait().unwrap();
-    // Its children checkpoint and exit (parent-death SIGTERM); wait for them.
-    let t0 = std::time::Instant::now();
-    while std::fs::read_dir("/proc").unwrap().any(|e| {
-        std::fs::read(e.unwrap().path().join("cmdline"))
-            .is_ok_and(|c| String::from_utf8_lossy(&c).contains(&*out.to_string_lossy()))
-    }) {
-        assert!(t0.elapsed().as_secs() < 60, "children still running");
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    }
+    common::sigkill_once_runs_started(
+        &mut parent,
+        &agents,
+        std::time::Duration::from_millis(500),
+        &out,
+    );
     assert!(
         !out.join("report/claim.md").exists(),
         "killed before the end, yet the claim table is there"

@@ -56,3 +56,49 @@ pub fn files(dir: &Path) -> Vec<String> {
     v.sort();
     v
 }
+
+/// Processes whose command line mentions `needle` (other than this test).
+pub fn processes_mentioning(needle: &str) -> Vec<u32> {
+    let me = std::process::id();
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .filter_map(|e| e.ok()?.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|&pid| pid != me)
+        .filter(|pid| {
+            std::fs::read(format!("/proc/{pid}/cmdline"))
+                .map(|c| String::from_utf8_lossy(&c).contains(needle))
+                .unwrap_or(false)
+        })
+        .collect()
+}
+
+/// SIGKILLs `parent` (a `reproduce` or `sweep`) once `agents` holds two entries (its runs'
+/// console logs: they have started) and `after` more has passed, then waits until none of its
+/// children (processes mentioning `out`) runs: they get the parent-death SIGTERM, checkpoint
+/// and exit.
+pub fn sigkill_once_runs_started(
+    parent: &mut std::process::Child,
+    agents: &Path,
+    after: std::time::Duration,
+    out: &Path,
+) {
+    let t0 = std::time::Instant::now();
+    while !std::fs::read_dir(agents).is_ok_and(|d| d.count() >= 2) {
+        assert!(t0.elapsed().as_secs() < 300, "no agent run started");
+        assert!(parent.try_wait().unwrap().is_none(), "it ended early");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    std::thread::sleep(after);
+    parent.kill().unwrap();
+    parent.wait().unwrap();
+    let needle = out.to_string_lossy().into_owned();
+    let t0 = std::time::Instant::now();
+    while !processes_mentioning(&needle).is_empty() {
+        assert!(
+            t0.elapsed().as_secs() < 30,
+            "orphans still running: {:?}",
+            processes_mentioning(&needle)
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+}
