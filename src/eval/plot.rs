@@ -104,6 +104,18 @@ pub struct Figure {
 pub const SIZE: (u32, u32) = (1000, 600);
 const LEFT: i32 = 95;
 const RIGHT: i32 = 200;
+
+/// The right margin: room for the legend, [`RIGHT`] or wider for long labels (about 9 px a
+/// character of the 17-px legend font; at most half the image).
+fn right_margin(fig: &Figure) -> i32 {
+    let longest = fig
+        .series
+        .iter()
+        .map(|s| s.label.chars().count())
+        .max()
+        .unwrap_or(0);
+    (60 + 9 * longest as i32).clamp(RIGHT, SIZE.0 as i32 / 2)
+}
 const TOP: i32 = 70;
 const BOTTOM: i32 = 65;
 
@@ -233,7 +245,7 @@ fn draw<DB: DrawingBackend>(
     let ((x0, x1), (y0, y1)) = ranges(fig);
     let chart = ChartBuilder::on(root)
         .margin_left(LEFT as u32)
-        .margin_right(RIGHT as u32)
+        .margin_right(right_margin(fig) as u32)
         .margin_top(TOP as u32)
         .margin_bottom(BOTTOM as u32)
         .build_cartesian_2d(x0..x1, y0..y1)
@@ -540,7 +552,7 @@ mod tests {
         // Where each episode's value falls, in pixels (the chart maps the ranges linearly
         // onto the area inside the margins).
         let ((x0, x1), (y0, y1)) = ranges(&fig);
-        let (left, right, top, bottom) = (LEFT, w - RIGHT, TOP, h - BOTTOM);
+        let (left, right, top, bottom) = (LEFT, w - right_margin(&fig), TOP, h - BOTTOM);
         let to_px = |i: f64, v: f64| {
             (
                 left as f64 + (i - x0) / (x1 - x0) * (right - left) as f64,
