@@ -86,6 +86,16 @@ fn a_grid_expands_row_major_into_checked_cells() {
     assert_eq!(g.select(None).unwrap().len(), 4);
     let e = g.select(Some("5")).unwrap_err().to_string();
     assert!(e.contains("--cells 5") && e.contains("1 to 4"), "{e}");
+    // The last cell is one of them; cell 0 is not.
+    let last: Vec<usize> = g
+        .select(Some("4"))
+        .unwrap()
+        .iter()
+        .map(|c| c.index)
+        .collect();
+    assert_eq!(last, [4]);
+    let e = g.select(Some("0")).unwrap_err().to_string();
+    assert!(e.contains("cell 0: expected cells 1 to 4"), "{e}");
     let e = g.select(Some("x")).unwrap_err().to_string();
     assert!(e.contains("--cells x: expected cell numbers"), "{e}");
     // A base relative to the grid file is found beside it.
