@@ -170,21 +170,11 @@ fn grid_errors_name_the_file_the_axis_or_the_cell() {
 
 #[test]
 fn owners_share_frames_models_and_runs_only_where_their_values_agree() {
-    let axes = r#"
-[[axis]]
-name = "radius"
-key = "task.goal_radius"
-values = [0.33, 0.08]
-[[axis]]
-name = "sigma"
-key = "agent.cacla.sigma"
-values = [1.7189, 0.3]
-[[axis]]
-name = "window"
-key = "agent.icac.average_window"
-values = [2, 20]
-"#;
-    let g = grid(&[], axes).unwrap();
+    // Like configs/claim.toml: radius, then sigma and window.
+    let axes = format!(
+        "[[axis]]\nname = \"radius\"\nkey = \"task.goal_radius\"\nvalues = [0.33, 0.08]\n{SIGMA_WINDOW}"
+    );
+    let g = grid(&[], &axes).unwrap();
     let o = Owners::of(&g);
     // No axis touches the frames or the model: one set for all 8 cells.
     assert_eq!(o.sfa, vec![0; 8]);
