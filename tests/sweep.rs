@@ -489,8 +489,11 @@ fn a_sigkilled_sweep_resumes_to_the_records_of_an_uninterrupted_one() {
     );
 }
 
-/// A hand-made complete log of `agent` (sparse, seed `seed`): every episode takes `steps`
-/// steps with an oracle of `oracle` steps; `greedy_reached` of 4 test episodes reach the goal.
+/// A hand-made complete log of `agent` (sparse, seed `seed`): 250 episodes, the last 200 (the
+/// final window) of `steps` steps each and the first 50 of three times as many, every one with
+/// an oracle of `oracle` steps; `greedy_reached` of 4 test episodes reach the goal.
+const EPISODES: u64 = 250;
+
 fn hand_log(
     path: &Path,
     cfg: &sfa_icac::config::Config,
@@ -521,13 +524,14 @@ fn hand_log(
         oracle_steps: Some(oracle),
         wall_time: 0.0,
     };
-    for i in 0..4 {
+    for i in 0..EPISODES {
+        let steps = if i < 50 { 3 * steps } else { steps };
         w.write_json(TOPIC_EPISODE, i, &ep(i, steps, true)).unwrap();
     }
     for i in 0..4u64 {
         w.write_json(
             TOPIC_GREEDY_EPISODE,
-            4 + i,
+            EPISODES + i,
             &ep(i, 7, (i as usize) < greedy_reached),
         )
         .unwrap();
@@ -536,8 +540,8 @@ fn hand_log(
         agent,
         reward: sfa_icac::task::RewardKind::Sparse,
         observation: None,
-        episodes_requested: 4,
-        episodes: 4,
+        episodes_requested: EPISODES,
+        episodes: EPISODES,
         sfa_model: None,
         sfa_model_hash: None,
         greedy_episodes: 4,
@@ -670,4 +674,32 @@ fn the_claim_table_is_the_arithmetic_of_the_cells_logs() {
     );
     let (_, missing) = collect_rows(&g, &out).unwrap();
     assert_eq!(missing, ["3 window=40"]);
+}
+
+#[test]
+fn the_claim_holds_only_when_the_whole_ci_clears_one_half() {
+    use sfa_icac::eval::stats::ConfidenceInterval;
+    use sfa_icac::pipeline::sweep::report::Estimate;
+    let v = |low: f64, high: f64| {
+        Verdict::of(Some(&Estimate {
+            value: (low + high) / 2.0,
+            ci: Some(ConfidenceInterval {
+                low,
+                high,
+                degenerate: false,
+            }),
+        }))
+    };
+    assert_eq!(v(0.51, 0.9), Verdict::Holds);
+    assert_eq!(v(0.1, 0.49), Verdict::Reversed);
+    // A CI that reaches 0.5 does not exclude "no difference".
+    assert_eq!(v(0.5, 0.9), Verdict::NotSettled);
+    assert_eq!(v(0.1, 0.5), Verdict::NotSettled);
+    assert_eq!(v(0.3, 0.7), Verdict::NotSettled);
+    let no_ci = Estimate {
+        value: 0.9,
+        ci: None,
+    };
+    assert_eq!(Verdict::of(Some(&no_ci)), Verdict::NoData);
+    assert_eq!(Verdict::of(None), Verdict::NoData);
 }
