@@ -490,7 +490,7 @@ fn a_sigkilled_sweep_resumes_to_the_records_of_an_uninterrupted_one() {
 }
 
 /// A hand-made complete log of `agent` (sparse, seed `seed`): 250 episodes, the last 200 (the
-/// final window) of `steps` steps each and the first 50 of three times as many, every one with
+/// final window) of `steps` steps each and the first 50 of `1000 - 10 steps`, every one with
 /// an oracle of `oracle` steps; `greedy_reached` of 4 test episodes reach the goal.
 const EPISODES: u64 = 250;
 
@@ -525,7 +525,13 @@ fn hand_log(
         wall_time: 0.0,
     };
     for i in 0..EPISODES {
-        let steps = if i < 50 { 3 * steps } else { steps };
+        // Slower runs are faster in the first 50: the learning-speed ranking is the reverse
+        // of the final one, so a statistic read from the wrong period shows.
+        let steps = if i < 50 {
+            1000u64.saturating_sub(10 * steps)
+        } else {
+            steps
+        };
         w.write_json(TOPIC_EPISODE, i, &ep(i, steps, true)).unwrap();
     }
     for i in 0..4u64 {
