@@ -709,3 +709,45 @@ fn the_claim_holds_only_when_the_whole_ci_clears_one_half() {
     assert_eq!(Verdict::of(Some(&no_ci)), Verdict::NoData);
     assert_eq!(Verdict::of(None), Verdict::NoData);
 }
+
+#[test]
+fn an_axis_figure_has_a_line_per_combination_of_the_other_axes() {
+    use sfa_icac::pipeline::sweep::report::{axis_figure, Estimate, Row};
+    let g = grid(&[], SIGMA_WINDOW).unwrap();
+    // P(ICAC < CACLA) = 0.1 * (cell number), without CIs; cell 4 not reported.
+    let rows: Vec<Row> = g.cells[..3]
+        .iter()
+        .map(|c| Row {
+            cell: c.index,
+            label: c.label.clone(),
+            values: vec![g.axes[0].label(c.at[0]), g.axes[1].label(c.at[1])],
+            reward: sfa_icac::task::RewardKind::Sparse,
+            seeds: "0".into(),
+            runs: [1, 1, 1],
+            iqm: [None; 3],
+            p_icac_cacla: Some(Estimate {
+                value: 0.1 * c.index as f64,
+                ci: None,
+            }),
+            p_icac_random: None,
+            reach: [None; 3],
+            oracle_ratio: [None; 3],
+            verdict: Verdict::NoData,
+        })
+        .collect();
+    // Over sigma (sorted: 0.3, 1.7189), a line per window.
+    let fig = axis_figure(&g, 0, &rows);
+    let labels: Vec<&str> = fig.series.iter().map(|s| s.label.as_str()).collect();
+    assert_eq!(labels, ["window=2 (sparse)", "window=20 (sparse)"]);
+    assert_ne!(fig.series[0].color, fig.series[1].color);
+    assert_eq!(fig.series[0].curve.mean, [0.30000000000000004, 0.1]);
+    let w20 = &fig.series[1].curve;
+    assert!(w20.mean[0].is_nan() && w20.mean[1] == 0.2, "{w20:?}");
+    // Without a CI the bar is the point.
+    assert_eq!(fig.series[0].curve.low, fig.series[0].curve.mean);
+    // Over window, a line per sigma.
+    let fig = axis_figure(&g, 1, &rows);
+    let labels: Vec<&str> = fig.series.iter().map(|s| s.label.as_str()).collect();
+    assert_eq!(labels, ["sigma=1.7189 (sparse)", "sigma=0.3 (sparse)"]);
+    assert_eq!(fig.series[0].curve.mean, [0.1, 0.2]);
+}
