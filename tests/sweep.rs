@@ -166,6 +166,18 @@ fn grid_errors_name_the_file_the_axis_or_the_cell() {
     );
     let e = grid(&[], &axes).unwrap_err().to_string();
     assert!(e.contains("40000 cells"), "{e}");
+    // ... and one of exactly MAX_CELLS is not.
+    let values: Vec<String> = (0..100)
+        .map(|i| format!("{}", 0.01 + i as f64 * 0.001))
+        .collect();
+    let axes = format!(
+        "[[axis]]\nname = \"a\"\nkey = \"task.goal_radius\"\nvalues = [{0}]\n[[axis]]\nname = \"b\"\nkey = \"agent.cacla.sigma\"\nvalues = [{0}]\n",
+        values.join(", ")
+    );
+    assert_eq!(
+        grid(&[], &axes).unwrap().cells.len(),
+        sfa_icac::pipeline::sweep::spec::MAX_CELLS
+    );
 }
 
 #[test]
