@@ -592,7 +592,12 @@ fn the_claim_table_is_the_arithmetic_of_the_cells_logs() {
         let agents = out.join("cells").join(&cell.label).join("agents");
         for (k, agent) in AgentKind::ALL.into_iter().enumerate() {
             for s in 0..4u64 {
-                let reached = [4, 2, 2, 0][s as usize];
+                // The random agent's test episodes never reach the goal, the learners' 4, 2,
+                // 2 and 0 of 4 (so a rate read from another agent shows).
+                let reached = match agent {
+                    AgentKind::Random => 0,
+                    _ => [4, 2, 2, 0][s as usize],
+                };
                 hand_log(
                     &agents.join(format!("{agent}_sparse_s{s}.mcap")),
                     &cell.config,
@@ -637,6 +642,8 @@ fn the_claim_table_is_the_arithmetic_of_the_cells_logs() {
     assert_eq!(r.p_icac_random.unwrap().value, 1.0);
     // Test episodes: 4, 2, 2 and 0 of 4 reached.
     assert_eq!(r.reach[icac].unwrap().value, 0.5);
+    assert_eq!(r.reach[cacla].unwrap().value, 0.5);
+    assert_eq!(r.reach[random].unwrap().value, 0.0);
     // Steps over the oracle's 5: 2, 4, 6, 8.
     assert_eq!(r.oracle_ratio[icac].unwrap().value, 5.0);
     let r2 = &rows[1];

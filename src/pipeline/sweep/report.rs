@@ -124,23 +124,26 @@ pub fn row(
     let mut iqm = [None; 3];
     let mut reach = [None; 3];
     let mut oracle_ratio = [None; 3];
-    for c in a
-        .scores
-        .iter()
-        .filter(|c| c.period == fin && c.reward == Some(reward))
-    {
-        runs[slot(c.agent)] = c.runs;
-        iqm[slot(c.agent)] = estimate(c.iqm, c.iqm_ci);
-    }
-    for c in a.greedy.iter().filter(|c| c.reward == reward) {
-        reach[slot(c.agent)] = estimate(c.reach_rate, c.reach_rate_ci);
-    }
-    for c in a
-        .oracle
-        .iter()
-        .filter(|c| c.period == fin && c.reward == reward)
-    {
-        oracle_ratio[slot(c.agent)] = estimate(c.ratio, c.ratio_ci);
+    for agent in AgentKind::ALL {
+        let k = slot(agent);
+        if let Some(c) = a
+            .scores
+            .iter()
+            .find(|c| c.period == fin && c.reward == Some(reward) && c.agent == agent)
+        {
+            runs[k] = c.runs;
+            iqm[k] = estimate(c.iqm, c.iqm_ci);
+        }
+        reach[k] = a
+            .greedy
+            .iter()
+            .find(|c| c.reward == reward && c.agent == agent)
+            .and_then(|c| estimate(c.reach_rate, c.reach_rate_ci));
+        oracle_ratio[k] = a
+            .oracle
+            .iter()
+            .find(|c| c.period == fin && c.reward == reward && c.agent == agent)
+            .and_then(|c| estimate(c.ratio, c.ratio_ci));
     }
     let p = |better: AgentKind, than: AgentKind| {
         a.improvement
