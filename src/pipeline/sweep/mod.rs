@@ -115,6 +115,27 @@ impl Owners {
         Owners { sfa, runs }
     }
 
+    /// The runs of `cells`, each once, grouped by the cell whose folder makes them, owners in
+    /// grid order (positions in [`Grid::cells`]).
+    pub fn work(&self, grid: &Grid, cells: &[&Cell]) -> Vec<(usize, Vec<AgentRun>)> {
+        let mut work: Vec<(usize, Vec<AgentRun>)> = Vec::new();
+        for cell in cells {
+            for run in agent_runs(&cell.config) {
+                let o = self.run_owner(cell.index - 1, run.agent);
+                match work.iter_mut().find(|(w, _)| *w == o) {
+                    Some((_, runs)) if !runs.contains(&run) => runs.push(run),
+                    Some(_) => {}
+                    None => work.push((o, vec![run])),
+                }
+            }
+        }
+        debug_assert!(cells
+            .iter()
+            .all(|c| grid.cells[c.index - 1].label == c.label));
+        work.sort_by_key(|(o, _)| *o);
+        work
+    }
+
     /// The cell whose folder holds `cell`'s runs of `agent`.
     pub fn run_owner(&self, cell: usize, agent: AgentKind) -> usize {
         self.runs[cell][agent_slot(agent)]
@@ -258,16 +279,7 @@ pub fn sweep(
                 sfa_done.push(s);
             }
             // The runs, each in its owner's folder, owners in grid order.
-            let mut work: Vec<(usize, Vec<AgentRun>)> = Vec::new();
-            for run in agent_runs(&cell.config) {
-                let o = owners.run_owner(i, run.agent);
-                match work.iter_mut().find(|(w, _)| *w == o) {
-                    Some((_, runs)) => runs.push(run),
-                    None => work.push((o, vec![run])),
-                }
-            }
-            work.sort_by_key(|(o, _)| *o);
-            for (o, runs) in work {
+            for (o, runs) in owners.work(grid, &[cell]) {
                 let owner = &grid.cells[o];
                 let layout = cell_layout(out, grid, &owners, o);
                 std::fs::create_dir_all(&layout.out)
@@ -362,7 +374,6 @@ pub fn sweep_plan(
     let exe = opts.exe.display().to_string();
     let mut prep = Vec::new();
     let mut sfa_seen = Vec::new();
-    let mut work: Vec<(usize, Vec<AgentRun>)> = Vec::new();
     for cell in &selected {
         let i = cell.index - 1;
         let s = owners.sfa[i];
@@ -382,16 +393,8 @@ pub fn sweep_plan(
             ]);
             prep.push(shell_words(&w));
         }
-        for run in agent_runs(&cell.config) {
-            let o = owners.run_owner(i, run.agent);
-            match work.iter_mut().find(|(w, _)| *w == o) {
-                Some((_, runs)) if !runs.contains(&run) => runs.push(run),
-                Some(_) => {}
-                None => work.push((o, vec![run])),
-            }
-        }
     }
-    work.sort_by_key(|(o, _)| *o);
+    let work = owners.work(grid, &selected);
     let n_prep = prep.len();
     let mut lines = prep;
     for (o, runs) in work {
