@@ -133,13 +133,17 @@ fn print_costs(k: usize, a: &TickCosts, b: &TickCosts) {
         a.begin + a.render + a.features + a.end,
     );
     println!(
-        "K = {k}: per step {wall:.1} us wall ({:.0} steps/s): runs' first half {:.1} (act {:.1} + physics {:.1} per run-step), render {:.1}, SFA {:.1}, runs' second half {:.1} (learn {:.1} + log {:.1} per run-step)",
+        "K = {k}: per step {wall:.1} us wall ({:.0} steps/s): runs' first half {:.1} (act {:.1} + physics {:.1} per run-step), render {:.1}, SFA {:.1} ({:.0}% of node positions recalled), runs' second half {:.1} (learn {:.1} + log {:.1} per run-step)",
         1e6 / wall,
         us(b.begin, a.begin),
         us(b.act, a.act),
         us(b.physics, a.physics),
         us(b.render, a.render),
         us(b.features, a.features),
+        {
+            let r = (b.sfa_recalled - a.sfa_recalled) as f64;
+            100.0 * r / (r + (b.sfa_computed - a.sfa_computed) as f64).max(1.0)
+        },
         us(b.end, a.end),
         us(b.learn, a.learn),
         us(b.log, a.log),

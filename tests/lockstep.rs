@@ -260,3 +260,33 @@ fn resume_starts_a_run_without_a_checkpoint_and_leaves_a_complete_one() {
     );
     assert_ne!(records(&dir.path().join("cacla_sparse_s0.mcap")), first);
 }
+
+#[test]
+fn each_run_recalls_most_of_its_frames_sfa_positions() {
+    use sfa_icac::pipeline::train_agent::Group;
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = Config::load(Some(&smoke_path())).unwrap();
+    cfg.agent.episodes = 100; // more ticks than the test takes
+    let runs: Vec<RunSpec> = (0..2)
+        .map(|seed| {
+            spec(
+                &cfg,
+                AgentKind::Icac,
+                RewardKind::Dense,
+                Observation::Sfa,
+                seed,
+                dir.path(),
+            )
+        })
+        .collect();
+    let mut group = Group::new(&runs).unwrap();
+    let stop = AtomicBool::new(false);
+    for _ in 0..60 {
+        group.tick(&stop).unwrap();
+    }
+    let c = group.costs();
+    // 242 positions a frame; a moving arm changes a fraction of them from one step to the next
+    // (about 60% of the positions are recalled in the paper's runs).
+    assert!(c.sfa_recalled + c.sfa_computed >= 242 * 2 * 50, "{c:?}");
+    assert!(c.sfa_recalled > c.sfa_computed, "{c:?}");
+}

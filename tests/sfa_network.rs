@@ -348,3 +348,116 @@ fn chunking_does_not_change_the_model() {
         assert!(worst < 1e-2, "feature {k}: largest difference {worst}");
     }
 }
+
+/// Bit patterns, for exact comparisons (a memo must not change a feature's last bit).
+fn bits(v: &[f32]) -> Vec<u32> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
+#[test]
+fn a_memo_gives_the_bits_of_computing_every_position() {
+    use sfa_icac::sfa::synth::stick_figure;
+    use sfa_icac::sfa::SfaMemo;
+    // The paper's geometry (225 + 16 + 1 positions), clipped outputs.
+    let cfg = SfaConfig::default();
+    let a = SfaNetwork::with_random_weights(&cfg, 3).unwrap();
+    let b = SfaNetwork::with_random_weights(&cfg, 4).unwrap();
+    let walk = stick_figure(64, 64, &[40], 7);
+    let other = stick_figure(64, 64, &[40], 8);
+    let frame = |d: &SynthFrames, i: usize| d.pixels[i * 4096..(i + 1) * 4096].to_vec();
+    // Layer-1 fields start every 4 px and are 8 wide: a pixel with x and y in 0..4 or 60..64
+    // lies in one field, (32, 0) in two. So each `changed` frame below differs from `f0` in
+    // 1, 5, 6 and 7 fields: computed with and without padding to the kernel's 6 columns.
+    let changed = |f: &[u8], px: &[(usize, usize)]| {
+        let mut f = f.to_vec();
+        for &(x, y) in px {
+            f[y * 64 + x] = f[y * 64 + x].wrapping_add(37);
+        }
+        f
+    };
+    let f0 = frame(&walk, 0);
+    let mut frames = vec![f0.clone(), f0.clone()];
+    for px in [
+        &[(0, 0)][..],
+        &[(0, 0), (63, 0), (0, 63), (32, 0)],
+        &[(0, 0), (63, 0), (0, 63), (63, 63), (32, 0)],
+        &[(0, 0), (63, 0), (0, 63), (32, 0), (0, 32)],
+    ] {
+        frames.push(changed(&f0, px));
+        frames.push(f0.clone());
+    }
+    // Two streams through one memo, as a thread's runs would be without a memo each.
+    for i in 0..40 {
+        frames.push(frame(&walk, i));
+        frames.push(frame(&other, i));
+    }
+    let mut memo = SfaMemo::new();
+    let mut fw = SfaForward::new(&a);
+    let mut fresh = SfaForward::new(&a);
+    let (mut got, mut want) = (vec![0.0; 16], vec![0.0; 16]);
+    let mut counts = Vec::new();
+    for (i, f) in frames.iter().enumerate() {
+        fw.forward_memo(&a, f, &mut got, &mut memo);
+        fresh.forward(&a, f, &mut want);
+        assert_eq!(bits(&got), bits(&want), "frame {i}: features");
+        for l in 0..3 {
+            assert_eq!(
+                bits(fw.layer_output(l)),
+                bits(fresh.layer_output(l)),
+                "frame {i}: layer {l}"
+            );
+        }
+        counts.push(memo.counts());
+    }
+    // The first frame computes all 242 positions, its repeat recalls all of them, and a pixel
+    // in one field costs that field, its layer-2 field(s) and the top node.
+    let step = |i: usize| {
+        let (r0, c0) = if i == 0 { (0, 0) } else { counts[i - 1] };
+        (counts[i].0 - r0, counts[i].1 - c0)
+    };
+    assert_eq!(step(0), (0, 242));
+    assert_eq!(step(1), (242, 0));
+    assert_eq!(
+        step(2),
+        (239, 3),
+        "one field, its layer-2 field and the top node"
+    );
+    assert_eq!(step(3), (239, 3), "and back");
+    // Most of a moving arm's frame is recalled from its previous frame.
+    let k = 9;
+    let (r, c) = (
+        counts.last().unwrap().0 - counts[k].0,
+        counts.last().unwrap().1 - counts[k].1,
+    );
+    assert!(r > c, "recalled {r}, computed {c}");
+    // Another network's features through the same memo are that network's.
+    let mut fresh_b = SfaForward::new(&b);
+    fw.forward_memo(&b, &f0, &mut got, &mut memo);
+    fresh_b.forward(&b, &f0, &mut want);
+    assert_eq!(bits(&got), bits(&want), "network b");
+    // Unshared layers too; and forward_batch, a memo per task, gives the bits of
+    // frame-by-frame evaluation (with shared weights it runs frame by frame; unshared nodes
+    // take 32 frames per GEMM, another kernel than one frame's).
+    for shared in [true, false] {
+        let net = SfaNetwork::with_random_weights(&small_cfg(shared), 1).unwrap();
+        let data = moving_blob(16, 16, &[50], 2);
+        let batch = features(&net, &data);
+        let (mut fw, mut fresh, mut memo) =
+            (SfaForward::new(&net), SfaForward::new(&net), SfaMemo::new());
+        let (mut got, mut want) = (vec![0.0; 6], vec![0.0; 6]);
+        for i in 0..50 {
+            let f = &data.pixels[i * 256..(i + 1) * 256];
+            fw.forward_memo(&net, f, &mut got, &mut memo);
+            fresh.forward(&net, f, &mut want);
+            assert_eq!(bits(&got), bits(&want), "shared {shared}, frame {i}");
+            if shared {
+                assert_eq!(
+                    bits(&want),
+                    bits(&batch[i * 6..(i + 1) * 6]),
+                    "batch, frame {i}"
+                );
+            }
+        }
+        assert!(memo.counts().0 > 0, "shared {shared}: nothing recalled");
+    }
+}

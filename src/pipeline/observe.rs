@@ -8,7 +8,7 @@
 
 use crate::config::Config;
 use crate::render::{arm::arm_boxes, BoxInstance, Renderer};
-use crate::sfa::{SfaForward, SfaNetwork};
+use crate::sfa::{SfaForward, SfaMemo, SfaNetwork};
 use anyhow::{bail, Context};
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -48,7 +48,8 @@ impl Need {
 /// thread, each call the arithmetic of a batch of one), so each run's features are the same
 /// bits whatever else is in its group. (A batch of frames per GEMM would be cheaper only for
 /// unshared layers; nalgebra switches kernels with the matrix width, so its rows would depend
-/// on the group.)
+/// on the group.) Each run's frames go through its own [`SfaMemo`]: the node positions its
+/// previous frame already fed the same input are recalled, not computed (same bits).
 pub(crate) struct SharedObserver {
     renderer: Option<Renderer>,
     sfa: Option<(SfaNetwork, Vec<SfaForward>)>,
@@ -63,6 +64,12 @@ pub(crate) struct SharedObserver {
     slot: Vec<Option<usize>>,
     n_features: usize,
     scratch: Vec<[BoxInstance; 4]>,
+    /// Per run, the memo of its frames' SFA positions ([`SfaMemo`]: the same features,
+    /// most of each frame recalled from the run's previous ones).
+    memos: Vec<SfaMemo>,
+    /// This tick's feature frames' runs, and their memos taken out for the tick.
+    feature_runs: Vec<usize>,
+    tick_memos: Vec<SfaMemo>,
 }
 
 impl SharedObserver {
@@ -114,6 +121,9 @@ impl SharedObserver {
             slot: Vec::new(),
             n_features: 0,
             scratch: Vec::new(),
+            memos: Vec::new(),
+            feature_runs: Vec::new(),
+            tick_memos: Vec::new(),
         })
     }
 
@@ -129,12 +139,16 @@ impl SharedObserver {
         self.slot.clear();
         self.slot.resize(needs.len(), None);
         self.scratch.clear();
+        self.feature_runs.clear();
         // Feature frames first, so that the SFA network reads one contiguous block.
         for want_features in [true, false] {
             for (i, n) in needs.iter().enumerate() {
                 if let Some(n) = n.filter(|n| n.features == want_features) {
                     self.slot[i] = Some(self.scratch.len());
                     self.scratch.push(n.boxes);
+                    if want_features {
+                        self.feature_runs.push(i);
+                    }
                 }
             }
             if want_features {
@@ -166,24 +180,49 @@ impl SharedObserver {
         let (fl, d) = (self.frame_len, self.state_dim);
         self.features.resize(nf * d, 0.0);
         let frames = &self.frames[..nf * fl];
+        // Each feature frame's run lends its memo for the tick.
+        if self.memos.len() < needs.len() {
+            self.memos.resize_with(needs.len(), SfaMemo::new);
+        }
+        self.tick_memos.clear();
+        for &i in &self.feature_runs {
+            self.tick_memos.push(std::mem::take(&mut self.memos[i]));
+        }
         // Frame by frame, split over the threads (see the type's comment).
         let per = nf.div_ceil(forwards.len());
-        let run = |fw: &mut SfaForward, fr: &[u8], out: &mut [f32]| {
-            for (f, o) in fr.chunks(fl).zip(out.chunks_mut(d)) {
-                fw.forward(net, f, o);
+        let run = |fw: &mut SfaForward, fr: &[u8], out: &mut [f32], memos: &mut [SfaMemo]| {
+            for ((f, o), m) in fr.chunks(fl).zip(out.chunks_mut(d)).zip(memos) {
+                fw.forward_memo(net, f, o, m);
             }
         };
         if per == nf {
-            run(&mut forwards[0], frames, &mut self.features);
+            run(
+                &mut forwards[0],
+                frames,
+                &mut self.features,
+                &mut self.tick_memos,
+            );
         } else {
             use rayon::prelude::*;
             forwards
                 .par_iter_mut()
                 .zip(frames.par_chunks(per * fl))
                 .zip(self.features.par_chunks_mut(per * d))
-                .for_each(|((fw, fr), out)| run(fw, fr, out));
+                .zip(self.tick_memos.par_chunks_mut(per))
+                .for_each(|(((fw, fr), out), memos)| run(fw, fr, out, memos));
+        }
+        for (&i, m) in self.feature_runs.iter().zip(self.tick_memos.drain(..)) {
+            self.memos[i] = m;
         }
         Ok(rendered)
+    }
+
+    /// SFA node positions recalled from the runs' memos and computed, so far.
+    pub(crate) fn sfa_counts(&self) -> (u64, u64) {
+        self.memos
+            .iter()
+            .map(SfaMemo::counts)
+            .fold((0, 0), |(r, c), (r1, c1)| (r + r1, c + c1))
     }
 
     /// Run i's frame of the last tick (empty when it asked for none).

@@ -8,7 +8,8 @@
 //! - [`linear`]: linear SFA (Eqs. 1-4) with streaming moments,
 //! - [`expand`]: quadratic expansion,
 //! - [`node`]: one SFA node,
-//! - [`network`]: training ([`train`]) and the forward pass ([`SfaForward`]),
+//! - [`network`]: training ([`train`]) and the forward pass ([`SfaForward`], with an [`SfaMemo`]
+//!   per stream of frames that recalls the positions whose input did not change),
 //! - [`model_file`]: the versioned, checksummed model file,
 //! - [`metrics`]: Delta (Eq. 1) and linear-readout R^2,
 //! - [`synth`]: synthetic moving-blob and stick-figure frames for tests and benchmarks.
@@ -26,7 +27,8 @@ pub mod synth;
 
 pub use config::{LayerConfig, LayerGeom, NoiseMode, SfaConfig};
 pub use network::{
-    train, train_interruptible, DroppedStats, LayerReport, SfaForward, SfaNetwork, TrainReport,
+    train, train_interruptible, DroppedStats, LayerReport, SfaForward, SfaMemo, SfaNetwork,
+    TrainReport,
 };
 
 /// A batch of training frames: `sum(sequence_lengths)` frames of `width x height` u8

@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::sfa::config::{LayerGeom, SfaConfig};
 use crate::sfa::linear::LinearSfa;
-use crate::sfa::network::SfaNetwork;
+use crate::sfa::network::{NetId, SfaNetwork};
 use crate::sfa::node::SfaNode;
 use crate::sfa::SfaError;
 use crate::store::container::{self, ContainerError, Kind};
@@ -160,6 +160,7 @@ impl SfaNetwork {
                 cfg: header.config,
                 geom,
                 layers,
+                id: NetId::fresh(),
             },
             header.metadata,
         ))

@@ -1,8 +1,9 @@
 //! The hierarchical network (paper Sec. 2): [`SfaNetwork`] (trained layers of [`SfaNode`]s),
 //! its streaming layer-by-layer training ([`train`], [`TrainReport`]) and the allocation-free
-//! forward pass ([`SfaForward`], [`SfaNetwork::forward_batch`]).
+//! forward pass ([`SfaForward`], [`SfaNetwork::forward_batch`]), which an [`SfaMemo`] spares
+//! the node positions whose input did not change (same bits).
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -28,6 +29,27 @@ pub struct SfaNetwork {
     /// Per layer, the distinct nodes: one if the layer shares weights, else one per position
     /// (row-major over the node grid).
     pub(crate) layers: Vec<Vec<SfaNode>>,
+    /// Which weights these are, for [`SfaMemo`] (not part of equality).
+    pub(crate) id: NetId,
+}
+
+/// A number given to each network when it is built, trained or loaded (a clone keeps it: it
+/// has the same weights), so that an [`SfaMemo`] filled by one network is never read for
+/// another. Networks compare equal whatever their ids.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct NetId(u64);
+
+impl NetId {
+    pub(crate) fn fresh() -> Self {
+        static NEXT: AtomicU64 = AtomicU64::new(1);
+        NetId(NEXT.fetch_add(1, Ordering::Relaxed))
+    }
+}
+
+impl PartialEq for NetId {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
 }
 
 /// Borrowed view of the first layers of a network (used while training, when only the lower
@@ -59,6 +81,8 @@ struct LayerBuf {
     y1: DMatrix<f32>,
     e: DMatrix<f32>,
     y: DMatrix<f32>,
+    /// Per column of `x` to compute: (frame, position).
+    cols: Vec<(usize, usize)>,
 }
 
 impl LayerBuf {
@@ -69,12 +93,105 @@ impl LayerBuf {
             y1: DMatrix::zeros(g.reduce_dim, cap),
             e: DMatrix::zeros(g.exp_dim, cap),
             y: DMatrix::zeros(g.out_dim, cap),
+            cols: Vec::with_capacity(cap),
+        }
+    }
+}
+
+/// Column `c` of a column-major buffer of `d` rows.
+fn column(v: &[f32], c: usize, d: usize) -> &[f32] {
+    &v[c * d..(c + 1) * d]
+}
+
+fn column_mut(v: &mut [f32], c: usize, d: usize) -> &mut [f32] {
+    &mut v[c * d..(c + 1) * d]
+}
+
+/// nalgebra's `gemm` computes more than this many columns with matrixmultiply's kernel and
+/// fewer column by column (`gemv`). Each computes a column with the same arithmetic whatever
+/// the other columns are, so a column's bits depend only on which of the two runs.
+const GEMM_KERNEL_ABOVE: usize = 5;
+
+/// What one stream of frames last fed each node position of each layer, and what the node
+/// gave for it: a position whose input is bit for bit the one remembered gets the remembered
+/// output instead of being computed again. Most of a frame is the arm's unchanging
+/// surroundings (and, from one step to the next, most of the arm too), so most of layer 1's
+/// and layer 2's positions are recalled.
+///
+/// The features are the same bits with a memo as without: a node's output depends only on
+/// its input, the columns computed are computed by the same kernel as without the memo (see
+/// `GEMM_KERNEL_ABOVE`: a call that would have had more than 5 columns is padded to 6), and a
+/// memo filled by one network is cleared before another network reads it
+/// (`tests/sfa_network.rs::a_memo_gives_the_bits_of_computing_every_position`).
+#[derive(Clone, Debug, Default)]
+pub struct SfaMemo {
+    net: Option<u64>,
+    layers: Vec<LayerMemo>,
+    recalled: u64,
+    computed: u64,
+}
+
+#[derive(Clone, Debug, Default)]
+struct LayerMemo {
+    in_dim: usize,
+    out_dim: usize,
+    /// Per position: its last input (`in_dim` floats) and output (`out_dim`).
+    input: Vec<f32>,
+    output: Vec<f32>,
+    valid: Vec<bool>,
+}
+
+impl LayerMemo {
+    fn new(g: &LayerGeom) -> Self {
+        let n = g.positions();
+        LayerMemo {
+            in_dim: g.in_dim,
+            out_dim: g.out_dim,
+            input: vec![0.0; n * g.in_dim],
+            output: vec![0.0; n * g.out_dim],
+            valid: vec![false; n],
+        }
+    }
+
+    /// The remembered output of position `p` if its remembered input has the bits of `x`.
+    fn recall(&self, p: usize, x: &[f32]) -> Option<&[f32]> {
+        let seen = bytemuck::cast_slice::<f32, u32>(column(&self.input, p, self.in_dim));
+        let same = self.valid[p] && seen == bytemuck::cast_slice::<f32, u32>(x);
+        same.then(|| column(&self.output, p, self.out_dim))
+    }
+
+    fn store(&mut self, p: usize, x: &[f32], y: &[f32]) {
+        column_mut(&mut self.input, p, self.in_dim).copy_from_slice(x);
+        column_mut(&mut self.output, p, self.out_dim).copy_from_slice(y);
+        self.valid[p] = true;
+    }
+}
+
+impl SfaMemo {
+    /// An empty memo; it is sized for a network when it is first used.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Node positions recalled and computed so far, over all layers.
+    pub fn counts(&self) -> (u64, u64) {
+        (self.recalled, self.computed)
+    }
+
+    /// Makes this the memo of `net`: cleared when it was another network's.
+    fn bind(&mut self, net: &SfaNetwork) {
+        if self.net != Some(net.id.0) {
+            self.layers = net.geom.iter().map(LayerMemo::new).collect();
+            self.net = Some(net.id.0);
         }
     }
 }
 
 /// Runs one layer on `nb` frames: `input` holds `nb` input grids, `output` receives `nb`
-/// output grids (node-major, channels contiguous: the next layer's input grid layout).
+/// output grids (node-major, channels contiguous: the next layer's input grid layout). With a
+/// memo, positions whose input it remembers are recalled, the others computed and remembered.
+/// Returns the number of positions recalled.
+#[allow(clippy::too_many_arguments)]
 fn layer_forward(
     g: &LayerGeom,
     nodes: &[SfaNode],
@@ -83,36 +200,57 @@ fn layer_forward(
     output: &mut [f32],
     nb: usize,
     buf: &mut LayerBuf,
-) {
-    let (in_len, out_len, npos) = (g.in_len(), g.out_len(), g.positions());
+    mut memo: Option<&mut LayerMemo>,
+) -> usize {
+    let (in_len, npos) = (g.in_len(), g.positions());
+    let (din, dout) = (g.in_dim, g.out_dim);
     let np = if g.share_weights { npos } else { 1 };
+    let mut recalled = 0;
     for (gi, node) in nodes.iter().enumerate() {
         let p0 = if g.share_weights { 0 } else { gi };
-        let ncols = nb * np;
         let xs = buf.x.as_mut_slice();
+        buf.cols.clear();
         for f in 0..nb {
-            let grid = &input[f * in_len..(f + 1) * in_len];
-            for k in 0..np {
-                let c = f * np + k;
-                gather(g, grid, p0 + k, &mut xs[c * g.in_dim..(c + 1) * g.in_dim]);
+            let grid = column(input, f, in_len);
+            for p in p0..p0 + np {
+                let x = column_mut(xs, buf.cols.len(), din);
+                gather(g, grid, p, x);
+                if let Some(y) = memo.as_deref().and_then(|m| m.recall(p, x)) {
+                    // Output grids are `npos` columns of `dout` per frame.
+                    column_mut(output, f * npos + p, dout).copy_from_slice(y);
+                    recalled += 1;
+                } else {
+                    buf.cols.push((f, p));
+                }
             }
         }
+        let n = buf.cols.len();
+        if n == 0 {
+            continue;
+        }
+        // As many columns as the kernel that computing all `nb * np` would have used needs.
+        let ncols = n.max((nb * np).min(GEMM_KERNEL_ABOVE + 1));
+        for c in n..ncols {
+            xs.copy_within(0..din, c * din);
+        }
         node.eval(&buf.x, ncols, &mut buf.y1, &mut buf.e, &mut buf.y, clip);
-        let ys = buf.y.as_slice();
-        for f in 0..nb {
-            for k in 0..np {
-                let c = f * np + k;
-                let o = f * out_len + (p0 + k) * g.out_dim;
-                output[o..o + g.out_dim].copy_from_slice(&ys[c * g.out_dim..(c + 1) * g.out_dim]);
+        let (xs, ys) = (buf.x.as_slice(), buf.y.as_slice());
+        for (c, &(f, p)) in buf.cols.iter().enumerate() {
+            let y = column(ys, c, dout);
+            column_mut(output, f * npos + p, dout).copy_from_slice(y);
+            if let Some(m) = memo.as_deref_mut() {
+                m.store(p, column(xs, c, din), y);
             }
         }
     }
+    recalled
 }
 
 /// Reusable evaluator with preallocated buffers for up to `batch` frames: the hot path of the
 /// agent. Our code allocates nothing per call; the only allocation is the packing buffer that
 /// nalgebra's GEMM backend (matrixmultiply) makes inside each GEMM (2 per node group).
-/// One `SfaForward` per thread; it may be reused with any network of the same geometry.
+/// One `SfaForward` per thread; it may be reused with any network of the same geometry. With
+/// [`SfaForward::forward_memo`], positions the stream's memo remembers are not computed.
 #[derive(Clone, Debug)]
 pub struct SfaForward {
     batch: usize,
@@ -161,6 +299,19 @@ impl SfaForward {
     /// Runs layers `start..end` of `stack` on `nb` input grids of layer `start`; the result is
     /// in `self.grids[end - 1]`.
     fn run(&mut self, s: Stack<'_>, start: usize, end: usize, input: &[f32], nb: usize) {
+        self.run_memo(s, start, end, input, nb, None);
+    }
+
+    /// [`SfaForward::run`] with a memo of every layer of `s` (bound to its network).
+    fn run_memo(
+        &mut self,
+        s: Stack<'_>,
+        start: usize,
+        end: usize,
+        input: &[f32],
+        nb: usize,
+        mut memo: Option<&mut SfaMemo>,
+    ) {
         for l in start..end {
             let mut out = std::mem::take(&mut self.grids[l]);
             {
@@ -169,7 +320,8 @@ impl SfaForward {
                 } else {
                     &self.grids[l - 1]
                 };
-                layer_forward(
+                let layer_memo = memo.as_deref_mut().map(|m| &mut m.layers[l]);
+                let recalled = layer_forward(
                     &s.geom[l],
                     &s.layers[l],
                     s.clip,
@@ -177,7 +329,13 @@ impl SfaForward {
                     &mut out,
                     nb,
                     &mut self.bufs[l],
+                    layer_memo,
                 );
+                if let Some(m) = memo.as_deref_mut() {
+                    let all = (nb * s.geom[l].positions()) as u64;
+                    m.recalled += recalled as u64;
+                    m.computed += all - recalled as u64;
+                }
             }
             self.grids[l] = out;
         }
@@ -213,6 +371,31 @@ impl SfaForward {
     /// # Panics
     /// As [`SfaForward::forward`], or if more than `batch` frames are given.
     pub fn forward_many(&mut self, net: &SfaNetwork, frames: &[u8], out: &mut [f32]) {
+        self.forward_many_memo(net, frames, out, None)
+    }
+
+    /// [`SfaForward::forward`] through `memo`, the memo of one stream of frames (e.g. one
+    /// run's): the same bits, most positions recalled instead of computed ([`SfaMemo`]).
+    ///
+    /// # Panics
+    /// As [`SfaForward::forward`].
+    pub fn forward_memo(
+        &mut self,
+        net: &SfaNetwork,
+        frame: &[u8],
+        out: &mut [f32],
+        memo: &mut SfaMemo,
+    ) {
+        self.forward_many_memo(net, frame, out, Some(memo))
+    }
+
+    fn forward_many_memo(
+        &mut self,
+        net: &SfaNetwork,
+        frames: &[u8],
+        out: &mut [f32],
+        mut memo: Option<&mut SfaMemo>,
+    ) {
         self.check(net);
         let fl = net.cfg.input_width * net.cfg.input_height;
         let od = net.output_dim();
@@ -238,7 +421,10 @@ impl SfaForward {
         let input = std::mem::take(&mut self.input);
         let s = net.stack();
         let nl = net.layers.len();
-        self.run(s, 0, nl, &input, nb);
+        if let Some(m) = memo.as_deref_mut() {
+            m.bind(net);
+        }
+        self.run_memo(s, 0, nl, &input, nb, memo);
         self.input = input;
         out.copy_from_slice(&self.grids[nl - 1][..nb * od]);
     }
@@ -279,6 +465,7 @@ impl SfaNetwork {
             cfg: cfg.clone(),
             geom,
             layers,
+            id: NetId::fresh(),
         })
     }
 
@@ -345,7 +532,8 @@ impl SfaNetwork {
     }
 
     /// Features of many frames (back to back in `frames`), in parallel over the rayon pool;
-    /// `out` receives `output_dim` floats per frame. Allocates one evaluator per worker task.
+    /// `out` receives `output_dim` floats per frame. Allocates one evaluator and one
+    /// [`SfaMemo`] per worker task.
     pub fn forward_batch(&self, frames: &[u8], out: &mut [f32]) -> Result<(), SfaError> {
         let fl = self.cfg.input_width * self.cfg.input_height;
         let od = self.output_dim();
@@ -372,12 +560,13 @@ impl SfaNetwork {
         } else {
             32
         };
+        // Frame by frame, each task through a memo (consecutive frames are mostly alike).
         frames
             .par_chunks(fl * b)
             .zip(out.par_chunks_mut(od * b))
             .for_each_init(
-                || SfaForward::with_batch(self, b),
-                |fw, (fr, o)| fw.forward_many(self, fr, o),
+                || (SfaForward::with_batch(self, b), SfaMemo::new()),
+                |(fw, memo), (fr, o)| fw.forward_many_memo(self, fr, o, Some(memo)),
             );
         Ok(())
     }
@@ -826,6 +1015,7 @@ pub fn train_interruptible(
         cfg: cfg.clone(),
         geom,
         layers,
+        id: NetId::fresh(),
     };
     let outs = tr.inputs(net.stack(), net.layers.len(), 0, n);
     let od = net.output_dim();

@@ -233,6 +233,11 @@ pub struct TickCosts {
     pub learn: Duration,
     /// Summed over runs: writing the log (step records, frames, episode records, checkpoints).
     pub log: Duration,
+    /// SFA node positions (all layers) recalled from the runs' memos
+    /// ([`crate::sfa::SfaMemo`]).
+    pub sfa_recalled: u64,
+    /// SFA node positions computed.
+    pub sfa_computed: u64,
 }
 
 impl<'a> Group<'a> {
@@ -307,6 +312,7 @@ impl<'a> Group<'a> {
     /// Where the time went so far ([`TickCosts`]).
     pub fn costs(&self) -> TickCosts {
         let mut c = self.costs;
+        (c.sfa_recalled, c.sfa_computed) = self.observer.sfa_counts();
         for r in &self.runs {
             c.act += r.costs.act;
             c.physics += r.costs.physics;
