@@ -67,8 +67,7 @@ pub(crate) struct SharedObserver {
     /// Per run, the memo of its frames' SFA positions ([`SfaMemo`]: the same features,
     /// most of each frame recalled from the run's previous ones).
     memos: Vec<SfaMemo>,
-    /// This tick's feature frames' runs, and their memos taken out for the tick.
-    feature_runs: Vec<usize>,
+    /// The memos of this tick's feature frames' runs, taken out for the tick.
     tick_memos: Vec<SfaMemo>,
 }
 
@@ -122,7 +121,6 @@ impl SharedObserver {
             n_features: 0,
             scratch: Vec::new(),
             memos: Vec::new(),
-            feature_runs: Vec::new(),
             tick_memos: Vec::new(),
         })
     }
@@ -139,16 +137,12 @@ impl SharedObserver {
         self.slot.clear();
         self.slot.resize(needs.len(), None);
         self.scratch.clear();
-        self.feature_runs.clear();
         // Feature frames first, so that the SFA network reads one contiguous block.
         for want_features in [true, false] {
             for (i, n) in needs.iter().enumerate() {
                 if let Some(n) = n.filter(|n| n.features == want_features) {
                     self.slot[i] = Some(self.scratch.len());
                     self.scratch.push(n.boxes);
-                    if want_features {
-                        self.feature_runs.push(i);
-                    }
                 }
             }
             if want_features {
@@ -180,12 +174,16 @@ impl SharedObserver {
         let (fl, d) = (self.frame_len, self.state_dim);
         self.features.resize(nf * d, 0.0);
         let frames = &self.frames[..nf * fl];
-        // Each feature frame's run lends its memo for the tick.
+        // Each feature frame's run lends its memo for the tick (feature frames are in run
+        // order, so the memos line up with them).
         if self.memos.len() < needs.len() {
             self.memos.resize_with(needs.len(), SfaMemo::new);
         }
+        let slot = &self.slot;
+        let feature_runs =
+            move || (0..slot.len()).filter(move |&i| slot[i].is_some_and(|s| s < nf));
         self.tick_memos.clear();
-        for &i in &self.feature_runs {
+        for i in feature_runs() {
             self.tick_memos.push(std::mem::take(&mut self.memos[i]));
         }
         // Frame by frame, split over the threads (see the type's comment).
@@ -211,7 +209,7 @@ impl SharedObserver {
                 .zip(self.tick_memos.par_chunks_mut(per))
                 .for_each(|(((fw, fr), out), memos)| run(fw, fr, out, memos));
         }
-        for (&i, m) in self.feature_runs.iter().zip(self.tick_memos.drain(..)) {
+        for (i, m) in feature_runs().zip(self.tick_memos.drain(..)) {
             self.memos[i] = m;
         }
         Ok(rendered)
