@@ -124,6 +124,12 @@ pub struct AgentRecord {
     pub sfa_model: Option<String>,
     /// [`file_hash`] of that model.
     pub sfa_model_hash: Option<String>,
+    /// The wgpu adapter that rendered its frames (observed or logged), in the words of
+    /// [`crate::render::Renderer::adapter_summary`]; `None` when it rendered none. The backend
+    /// changes the frames ([`crate::render::RenderBackend`]). Absent in logs made before
+    /// 2026-12-21.
+    #[serde(default)]
+    pub adapter: Option<String>,
     /// Test episodes (greedy actor) in the log.
     pub greedy_episodes: u64,
     /// Their mean steps; `None` when there were none.
@@ -260,6 +266,7 @@ mod tests {
                 episodes: 10,
                 sfa_model: Some("runs/sfa.model".into()),
                 sfa_model_hash: Some("0123456789abcdef".into()),
+                adapter: Some("render adapter: llvmpipe (Vulkan backend)".into()),
                 greedy_episodes: 2,
                 greedy_mean_steps: Some(12.5),
                 error: None,

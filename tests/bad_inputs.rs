@@ -106,6 +106,10 @@ fn all_cases(d: &Path) -> Vec<Case> {
         set("task.max_steps=0", "max_steps"),
         set("render.width=0", "width"),
         set("render.width=100000", "width"),
+        set(
+            "render.backend=metal",
+            "unknown variant `metal`, expected `vulkan` or `gl`",
+        ),
         set("seed=-3", "seed"),
         set("seed=9223372036854775807", "seed"),
         set("sfa.layers=3", "layers"),
@@ -340,4 +344,28 @@ fn an_output_named_without_a_folder_goes_to_the_working_folder() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(dir.path().join("arm.png").exists() && dir.path().join("arm_x8.png").exists());
+}
+
+#[test]
+fn a_machine_without_the_configured_backend_stops_and_says_how_to_get_it() {
+    // No Vulkan driver (the loader is pointed at none): the renderer must not fall back to GL,
+    // whose frames differ (it did until 2026-12-21, and a reproduce run silently made other
+    // Table 1 rows).
+    let dir = tempfile::tempdir().unwrap();
+    let o = bin()
+        .args(["render", "--joints", "0,0,0", "--out", "arm.png"])
+        .env("VK_ICD_FILENAMES", dir.path().join("none.json"))
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    for want in [
+        "no wgpu adapter for render.backend = \"vulkan\"",
+        "scripts/setup.sh",
+        "--set render.backend=gl",
+    ] {
+        assert!(err.contains(want), "{want:?} not in: {err}");
+    }
+    assert!(!dir.path().join("arm.png").exists());
 }

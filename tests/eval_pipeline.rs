@@ -104,6 +104,7 @@ fn write_log(path: &Path, spec: &LogSpec<'_>, mut value: impl FnMut(usize) -> (f
             episodes: spec.claimed as u64,
             sfa_model: None,
             sfa_model_hash: None,
+            adapter: None,
             greedy_episodes: 0,
             greedy_mean_steps: None,
             error: None,

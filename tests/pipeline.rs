@@ -101,6 +101,10 @@ fn pipeline_runs_end_to_end_and_resume_is_exact() {
         let mean = greedy.iter().map(|e| e.steps as f64).sum::<f64>() / 2.0;
         assert_eq!(meta.greedy_episodes, 2);
         assert_eq!(meta.greedy_mean_steps, Some(mean));
+        // Every agent logs frames here (smoke: every 3rd episode), so each names the adapter
+        // that rendered them: the backend changes the frames.
+        let adapter = meta.adapter.as_deref().unwrap_or("none");
+        assert!(adapter.contains("(Vulkan backend"), "{agent}: {adapter}");
         assert!(stdout.contains("2 test episodes without noise"), "{stdout}");
         assert!(!sfa_icac::pipeline::train_agent::checkpoint_path(&out).exists());
     }

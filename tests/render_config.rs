@@ -1,9 +1,9 @@
 //! Render config and camera math without a GPU: validation names the field, serde rejects
-//! unknown fields, and the default camera sees the whole arm workspace.
+//! unknown fields, the backend's names, and the default camera sees the whole arm workspace.
 
 use serde::de::value::{Error as DeError, MapDeserializer};
 use serde::Deserialize;
-use sfa_icac::render::{RenderConfig, RenderError, Renderer};
+use sfa_icac::render::{RenderBackend, RenderConfig, RenderError, Renderer};
 
 fn expect_err(cfg: RenderConfig, field: &str) {
     let err = cfg.validate().expect_err("config should be invalid");
@@ -149,6 +149,17 @@ fn renderer_rejects_invalid_config_before_touching_the_gpu() {
         Err(RenderError::InvalidConfig(msg)) => assert!(msg.contains("width"), "{msg}"),
         other => panic!("expected InvalidConfig, got {other:?}"),
     }
+}
+
+#[test]
+fn the_backend_is_read_from_its_name_and_written_back() {
+    for (b, name) in [(RenderBackend::Vulkan, "vulkan"), (RenderBackend::Gl, "gl")] {
+        assert_eq!(b.as_str(), name);
+        let v = serde_json::to_value(b).unwrap();
+        assert_eq!(v, serde_json::json!(name));
+        assert_eq!(serde_json::from_value::<RenderBackend>(v).unwrap(), b);
+    }
+    assert_eq!(RenderConfig::default().backend, RenderBackend::Vulkan);
 }
 
 #[test]

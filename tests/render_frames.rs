@@ -1,12 +1,13 @@
 //! Rendering with the real device (lavapipe in CI): determinism, batch == one-by-one, poses
-//! change frames, empty scene, projection of a known point, the arm stays inside the image.
+//! change frames, empty scene, projection of a known point, the arm stays inside the image, the
+//! configured backend and no other.
 
 use sfa_icac::render::arm::arm_boxes;
 
 fn arm_like_boxes(q: [f32; 3]) -> [sfa_icac::render::BoxInstance; 4] {
     arm_boxes(&sfa_icac::sim::ArmGeometry::default(), q)
 }
-use sfa_icac::render::{BoxInstance, RenderConfig, RenderError, Renderer};
+use sfa_icac::render::{BoxInstance, RenderBackend, RenderConfig, RenderError, Renderer};
 
 const I3: [[f32; 3]; 3] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
 
@@ -372,4 +373,28 @@ fn half_turn_of_the_yaw_with_mirrored_pitches_gives_the_same_image() {
     let c = frame(&mut r, &arm_like_boxes([1.2, 0.5, 0.3]));
     let d = frame(&mut r, &arm_like_boxes([-1.2, -0.5, -0.3]));
     assert!(c.iter().zip(&d).filter(|(x, y)| x != y).count() > 100);
+}
+
+#[test]
+fn the_renderer_uses_the_configured_backend_and_no_other() {
+    let vulkan = Renderer::new(&RenderConfig::default()).unwrap_or_else(|e| panic!("{e}"));
+    let s = vulkan.adapter_summary();
+    assert!(s.contains("(Vulkan backend"), "{s}");
+    let gl = RenderConfig {
+        backend: RenderBackend::Gl,
+        ..RenderConfig::default()
+    };
+    match Renderer::new(&gl) {
+        Ok(r) => {
+            let s = r.adapter_summary();
+            assert!(s.contains("(Gl backend"), "{s}");
+        }
+        // A machine without Mesa's GL (a fresh Debian has none until something installs it):
+        // the error must name the backend asked for, not pick Vulkan.
+        Err(e @ RenderError::NoAdapter { .. }) => {
+            let m = e.to_string();
+            assert!(m.contains("render.backend = \"gl\""), "{m}");
+        }
+        Err(e) => panic!("{e}"),
+    }
 }

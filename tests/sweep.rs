@@ -562,6 +562,7 @@ fn hand_log(
         episodes: EPISODES,
         sfa_model: None,
         sfa_model_hash: None,
+        adapter: None,
         greedy_episodes: 4,
         greedy_mean_steps: Some(7.0),
         error: None,

@@ -21,6 +21,35 @@ pub const DEFAULT_SUPERSAMPLE: u32 = 1;
 /// `max_texture_dimension_2d`, so any conforming device can hold the atlas.
 pub const MAX_ATLAS_SIDE: u32 = 8192;
 
+/// The wgpu backend that renders the frames (`render.backend`).
+///
+/// The backends rasterise a few edge pixels differently: on lavapipe/llvmpipe, over the paper's
+/// random walk, 5 of 2,000 frames differ, by up to 6 pixels and 22 grey levels. A learner run
+/// is chaotic, so that changes every later step of it and moves Table 1 within its intervals.
+/// The backend is therefore chosen in the config (and so recorded in every output and its
+/// config hash), never picked silently by what the machine happens to have.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RenderBackend {
+    /// Vulkan: a GPU's driver, or lavapipe (Mesa's CPU driver, which `scripts/setup.sh`
+    /// installs) where there is no GPU.
+    #[default]
+    Vulkan,
+    /// OpenGL (Mesa's llvmpipe on a machine without a GPU): for machines where Vulkan cannot
+    /// be installed. Its frames, and so its runs, differ from Vulkan's.
+    Gl,
+}
+
+impl RenderBackend {
+    /// The name in config files (`"vulkan"`, `"gl"`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            RenderBackend::Vulkan => "vulkan",
+            RenderBackend::Gl => "gl",
+        }
+    }
+}
+
 /// Settings of the offscreen renderer. World frame: z up, floor is the plane z = 0.
 ///
 /// Unknown fields are rejected and missing ones take the defaults below, so a config file only
@@ -77,6 +106,10 @@ pub struct RenderConfig {
     /// measured ~25,000 frames/s on lavapipe for 16..64 frames per atlas versus ~4,000 frames/s
     /// for one frame per submit; 64 frames of 64x64 R8 is a 512x512 atlas (256 KiB).
     pub batch: u32,
+    /// The wgpu backend ([`RenderBackend`]). Default `vulkan`: what `scripts/setup.sh`
+    /// installs (lavapipe) and what made Table 1 in docs/RESULTS.md; a machine without it
+    /// stops with an error rather than falling back to GL, whose frames differ.
+    pub backend: RenderBackend,
 }
 
 impl Default for RenderConfig {
@@ -97,6 +130,7 @@ impl Default for RenderConfig {
             background: 0.1,
             supersample: DEFAULT_SUPERSAMPLE,
             batch: 64,
+            backend: RenderBackend::Vulkan,
         }
     }
 }

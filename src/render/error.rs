@@ -8,14 +8,18 @@ pub enum RenderError {
     /// A `RenderConfig` field is out of range; the message names the field and the accepted range.
     #[error("invalid render config: {0}")]
     InvalidConfig(String),
-    /// Neither Vulkan nor GL offered an adapter (no GPU and no software rasterizer installed).
+    /// The configured backend (`render.backend`) offered no adapter: no GPU driver and no
+    /// software rasterizer for it. There is no fallback to the other backend: its frames differ.
     #[error(
-        "no wgpu adapter found (tried {tried}); on a machine without a GPU install the lavapipe \
-         software rasterizer: run `scripts/setup.sh` (it installs mesa-vulkan-drivers)"
+        "no wgpu adapter for render.backend = \"{}\" ({}); the other backend is not tried, \
+         because its frames, and so every run, differ. {}",
+        backend.as_str(),
+        backend_driver(*backend),
+        backend_fix(*backend)
     )]
     NoAdapter {
-        /// The backends that were tried, in order.
-        tried: String,
+        /// The backend asked for.
+        backend: super::RenderBackend,
     },
     /// The adapter refused to create a device.
     #[error("could not create a wgpu device on adapter {adapter}: {source}")]
@@ -87,4 +91,25 @@ pub enum RenderError {
         /// The encoder error.
         source: png::EncodingError,
     },
+}
+
+fn backend_driver(b: super::RenderBackend) -> &'static str {
+    match b {
+        super::RenderBackend::Vulkan => "no Vulkan driver found: neither a GPU's nor lavapipe",
+        super::RenderBackend::Gl => "no OpenGL driver found through EGL",
+    }
+}
+
+fn backend_fix(b: super::RenderBackend) -> &'static str {
+    match b {
+        super::RenderBackend::Vulkan => {
+            "On a machine without a GPU run `scripts/setup.sh` (it installs lavapipe, \
+             mesa-vulkan-drivers), or set render.backend = \"gl\" (--set render.backend=gl) \
+             to render with OpenGL instead"
+        }
+        super::RenderBackend::Gl => {
+            "Install Mesa's EGL and GL drivers (libegl1, libgl1-mesa-dri), or use the default \
+             render.backend = \"vulkan\""
+        }
+    }
 }

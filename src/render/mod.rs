@@ -21,7 +21,9 @@ mod image;
 mod math;
 mod renderer;
 
-pub use config::{RenderConfig, DEFAULT_SUPERSAMPLE, MAX_ATLAS_SIDE, MAX_BATCH, MAX_FRAME_SIDE};
+pub use config::{
+    RenderBackend, RenderConfig, DEFAULT_SUPERSAMPLE, MAX_ATLAS_SIDE, MAX_BATCH, MAX_FRAME_SIDE,
+};
 pub use error::RenderError;
 pub use image::{upscale_nearest, write_png};
 pub use renderer::Renderer;

@@ -7,7 +7,7 @@ use std::sync::Arc;
 use bytemuck::{Pod, Zeroable};
 
 use super::math;
-use super::{BoxInstance, RenderConfig, RenderError};
+use super::{BoxInstance, RenderBackend, RenderConfig, RenderError};
 
 const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R8Unorm;
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
@@ -312,19 +312,22 @@ fn request_adapter(backends: wgpu::Backends) -> Option<wgpu::Adapter> {
 }
 
 impl Renderer {
-    /// Validates `cfg`, picks an adapter (Vulkan first, GL only if Vulkan has none), creates the
-    /// device, pipelines and targets. Fails with [`RenderError::NoAdapter`] (which says to run
-    /// `scripts/setup.sh`) when there is neither a GPU nor lavapipe.
+    /// Validates `cfg`, picks an adapter of the backend `cfg.backend` names (no other), creates
+    /// the device, pipelines and targets. Fails with [`RenderError::NoAdapter`] (which says to
+    /// run `scripts/setup.sh`) when that backend has no adapter.
     pub fn new(out_cfg: &RenderConfig) -> Result<Self, RenderError> {
         out_cfg.validate().map_err(RenderError::InvalidConfig)?;
         // Everything on the GPU works at the supersampled size; only the readback averages.
         let raster = out_cfg.raster();
         let cfg = &raster;
-        let adapter = request_adapter(wgpu::Backends::VULKAN)
-            .or_else(|| request_adapter(wgpu::Backends::GL))
-            .ok_or_else(|| RenderError::NoAdapter {
-                tried: "Vulkan, then GL".into(),
-            })?;
+        // Only the configured backend: the other one's frames differ (RenderBackend).
+        let backends = match cfg.backend {
+            RenderBackend::Vulkan => wgpu::Backends::VULKAN,
+            RenderBackend::Gl => wgpu::Backends::GL,
+        };
+        let adapter = request_adapter(backends).ok_or(RenderError::NoAdapter {
+            backend: cfg.backend,
+        })?;
         let info = adapter.get_info();
         let max_side = adapter.limits().max_texture_dimension_2d;
         let (cols, rows) = cfg.atlas_grid();

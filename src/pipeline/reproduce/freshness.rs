@@ -357,6 +357,7 @@ mod tests {
             episodes: claimed,
             sfa_model: None,
             sfa_model_hash: None,
+            adapter: None,
             greedy_episodes: 0,
             greedy_mean_steps: None,
             error: None,

@@ -401,6 +401,11 @@ fn shared_observer(runs: &[RunSpec], checked: &mut [Checked]) -> anyhow::Result<
         eprintln!("{}", r.adapter_summary());
         Some(r)
     };
+    if let Some(r) = &renderer {
+        for &i in &rendering {
+            checked[i].adapter = Some(r.adapter_summary());
+        }
+    }
     let state_dim = features.first().map_or(0, |&i| checked[i].state_dim);
     let observer = SharedObserver::new(&first.cfg, renderer, model.as_deref(), state_dim)?;
     // Every run that observes features must use that model (the same bytes).

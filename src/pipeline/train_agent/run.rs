@@ -50,6 +50,9 @@ pub(super) struct Checked {
     /// [`crate::provenance::file_hash`] of the SFA model, or `joints`/`none`.
     pub(super) sfa_hash: String,
     pub(super) state_dim: usize,
+    /// The adapter that renders its frames, set by the group once its renderer starts
+    /// (`None`: nothing rendered for it).
+    pub(super) adapter: Option<String>,
 }
 
 impl Checked {
@@ -87,6 +90,7 @@ impl Checked {
             sees,
             sfa_hash,
             state_dim,
+            adapter: None,
         })
     }
 }
@@ -607,6 +611,7 @@ impl<'a> Run<'a> {
             sfa_model: opts.sfa_model.as_ref().map(|p| p.display().to_string()),
             sfa_model_hash: (self.checked.sees == Sees::Features)
                 .then(|| self.checked.sfa_hash.clone()),
+            adapter: self.checked.adapter.clone(),
             greedy_episodes: greedy.len() as u64,
             greedy_mean_steps: (!greedy.is_empty()).then_some(greedy_mean_steps),
             error: failure.clone(),
