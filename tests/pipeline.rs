@@ -222,3 +222,57 @@ fn unknown_agent_and_reward_names_are_rejected() {
         assert!(e.contains(word) && e.contains("expected"), "{e}");
     }
 }
+
+#[test]
+fn a_random_run_without_its_backend_logs_no_frames_and_says_why() {
+    // The random agent needs no frames: without the configured backend it still runs, logs
+    // no frames and records no adapter, and the console says why there are none.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("random.mcap");
+    let o = bin()
+        .args([
+            "train-agent",
+            "--agent",
+            "random",
+            "--reward",
+            "dense",
+            "--config",
+        ])
+        .arg(smoke_path())
+        .arg("--out")
+        .arg(&out)
+        .env("VK_ICD_FILENAMES", dir.path().join("none.json"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("no frames will be logged: no wgpu adapter for render.backend = \"vulkan\""),
+        "{err}"
+    );
+    let f = LogFile::open(&out).unwrap();
+    assert_eq!(f.message_count(sfa_icac::log::TOPIC_IMAGE), 0);
+    assert_eq!(f.record().unwrap().agent().unwrap().adapter, None);
+    // With the backend, the same run logs its frames (smoke: every 3rd of 6 episodes).
+    let with = dir.path().join("with.mcap");
+    run_ok(
+        bin()
+            .args([
+                "train-agent",
+                "--agent",
+                "random",
+                "--reward",
+                "dense",
+                "--config",
+            ])
+            .arg(smoke_path())
+            .arg("--out")
+            .arg(&with),
+    );
+    assert!(
+        LogFile::open(&with)
+            .unwrap()
+            .message_count(sfa_icac::log::TOPIC_IMAGE)
+            > 0
+    );
+}

@@ -392,9 +392,13 @@ fn shared_observer(runs: &[RunSpec], checked: &mut [Checked]) -> anyhow::Result<
     let mut render = first.cfg.render.clone();
     render.batch = render.batch.min(rendering.len().max(1) as u32);
     let renderer = if features.is_empty() {
-        // Only logged frames: the run goes on without them if no renderer starts.
+        // Only logged frames: the runs go on without them if no renderer starts (and say so).
         (!rendering.is_empty())
-            .then(|| Renderer::new(&render).ok())
+            .then(|| {
+                Renderer::new(&render)
+                    .map_err(|e| eprintln!("no frames will be logged: {e}"))
+                    .ok()
+            })
             .flatten()
     } else {
         let r = Renderer::new(&render)?;
