@@ -459,5 +459,22 @@ fn a_memo_gives_the_bits_of_computing_every_position() {
             }
         }
         assert!(memo.counts().0 > 0, "shared {shared}: nothing recalled");
+        if !shared {
+            // Unshared nodes: 32 frames per call through one memo, whose later calls recall
+            // positions of frames after the first (one thread: one memo sees every call).
+            // The same bits as the same calls without a memo.
+            let data = moving_blob(16, 16, &[200], 5);
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(1)
+                .build()
+                .unwrap();
+            let batch = pool.install(|| features(&net, &data));
+            let mut fw32 = SfaForward::with_batch(&net, 32);
+            let mut want = vec![0.0; batch.len()];
+            for (fr, o) in data.pixels.chunks(32 * 256).zip(want.chunks_mut(32 * 6)) {
+                fw32.forward_many(&net, fr, o);
+            }
+            assert_eq!(bits(&batch), bits(&want), "unshared, 32 frames a call");
+        }
     }
 }
