@@ -228,19 +228,17 @@ fn a_random_run_without_its_backend_logs_no_frames_and_says_why() {
     // The random agent needs no frames: without the configured backend it still runs, logs
     // no frames and records no adapter, and the console says why there are none.
     let dir = tempfile::tempdir().unwrap();
+    let random_run = |out: &Path| {
+        let mut c = bin();
+        c.args(["train-agent", "--agent", "random", "--reward", "dense"])
+            .arg("--config")
+            .arg(smoke_path())
+            .arg("--out")
+            .arg(out);
+        c
+    };
     let out = dir.path().join("random.mcap");
-    let o = bin()
-        .args([
-            "train-agent",
-            "--agent",
-            "random",
-            "--reward",
-            "dense",
-            "--config",
-        ])
-        .arg(smoke_path())
-        .arg("--out")
-        .arg(&out)
+    let o = random_run(&out)
         .env("VK_ICD_FILENAMES", dir.path().join("none.json"))
         .output()
         .unwrap();
@@ -255,24 +253,9 @@ fn a_random_run_without_its_backend_logs_no_frames_and_says_why() {
     assert_eq!(f.record().unwrap().agent().unwrap().adapter, None);
     // With the backend, the same run logs its frames (smoke: every 3rd of 6 episodes).
     let with = dir.path().join("with.mcap");
-    run_ok(
-        bin()
-            .args([
-                "train-agent",
-                "--agent",
-                "random",
-                "--reward",
-                "dense",
-                "--config",
-            ])
-            .arg(smoke_path())
-            .arg("--out")
-            .arg(&with),
-    );
-    assert!(
-        LogFile::open(&with)
-            .unwrap()
-            .message_count(sfa_icac::log::TOPIC_IMAGE)
-            > 0
-    );
+    run_ok(&mut random_run(&with));
+    let frames = LogFile::open(&with)
+        .unwrap()
+        .message_count(sfa_icac::log::TOPIC_IMAGE);
+    assert!(frames > 0);
 }
