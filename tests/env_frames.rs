@@ -1,10 +1,12 @@
 //! The goal is never drawn: two different goals at the same joints give identical frames, and
 //! different joints give different frames. A state()/restore() round trip continues every random
-//! stream of the environment (goals and start poses).
+//! stream of the environment (goals and start poses). The tip is the forward kinematics of the
+//! measured joints.
 
 use sfa_icac::config::Config;
 use sfa_icac::env::ReachEnv;
 use sfa_icac::render::{arm::arm_boxes, Renderer};
+use sfa_icac::sim::tip_position;
 use sfa_icac::task::{RewardKind, StartPose};
 
 #[test]
@@ -108,6 +110,32 @@ fn the_oracle_of_an_episode_is_a_number_of_steps_in_which_the_goal_can_be_reache
         assert!(
             reached || env.distance() <= cfg.task.goal_radius + 0.01,
             "{}",
+            env.distance()
+        );
+    }
+}
+
+#[test]
+fn the_tip_is_the_arms_forward_kinematics_and_the_distance_is_to_the_goal() {
+    let cfg = Config::default();
+    let mut env = ReachEnv::new(&cfg, RewardKind::Dense, 3).unwrap();
+    let goal = env.reset().unwrap();
+    for step in 0..5 {
+        env.step(&[0.4, -0.6 + 0.2 * step as f32, 0.3]).unwrap();
+        let (tip, fk) = (env.tip(), tip_position(&cfg.arm, env.joints()));
+        for k in 0..3 {
+            assert!(
+                (tip[k] - fk[k]).abs() < 1e-4,
+                "step {step}: {tip:?} vs {fk:?}"
+            );
+        }
+        let d = (0..3)
+            .map(|k| (tip[k] - goal[k]).powi(2))
+            .sum::<f32>()
+            .sqrt();
+        assert!(
+            (env.distance() - d).abs() < 1e-6,
+            "{} vs {d}",
             env.distance()
         );
     }
