@@ -197,6 +197,116 @@ mod tests {
     }
 
     #[test]
+    fn validation_accepts_each_edge_of_each_range_and_rejects_the_value_beyond() {
+        let with = |f: &dyn Fn(&mut TaskConfig)| {
+            let mut t = TaskConfig::default();
+            f(&mut t);
+            t.validate()
+        };
+        assert_eq!(TaskConfig::default().validate(), Ok(()));
+        let ok: [(&str, &dyn Fn(&mut TaskConfig)); 8] = [
+            ("tiny radius", &|t| t.goal_radius = 1e-6),
+            ("radius below 1", &|t| t.goal_radius = 0.999),
+            ("tiny scale", &|t| t.dense_scale = 1e-6),
+            ("negative reach reward", &|t| t.reach_reward = -5.0),
+            ("one step", &|t| t.max_steps = 1),
+            ("a million steps", &|t| t.max_steps = 1_000_000),
+            ("tiny action", &|t| t.max_action_deg = 1e-6),
+            ("90 degrees", &|t| t.max_action_deg = 90.0),
+        ];
+        for (what, f) in ok {
+            assert_eq!(with(f), Ok(()), "{what}");
+        }
+        let bad: [(&str, &dyn Fn(&mut TaskConfig)); 14] = [
+            ("goal_radius", &|t| t.goal_radius = 0.0),
+            ("goal_radius", &|t| t.goal_radius = 1.0),
+            ("goal_radius", &|t| t.goal_radius = f32::NAN),
+            ("dense_scale", &|t| t.dense_scale = 0.0),
+            ("dense_scale", &|t| t.dense_scale = f32::INFINITY),
+            ("dense_scale", &|t| t.dense_scale = f32::NAN),
+            ("reach_reward", &|t| t.reach_reward = f32::INFINITY),
+            ("reach_reward", &|t| t.reach_reward = f32::NAN),
+            ("max_steps", &|t| t.max_steps = 0),
+            ("max_steps", &|t| t.max_steps = 1_000_001),
+            ("max_action_deg", &|t| t.max_action_deg = 0.0),
+            ("max_action_deg", &|t| t.max_action_deg = 90.001),
+            ("max_action_deg", &|t| t.max_action_deg = f32::NAN),
+            ("max_action_deg", &|t| t.max_action_deg = -1.0),
+        ];
+        for (field, f) in bad {
+            let e = with(f).unwrap_err();
+            assert!(e.starts_with(&format!("{field} = ")), "{field}: {e}");
+        }
+    }
+
+    #[test]
+    fn the_goal_region_includes_its_edge_and_pays_the_configured_rewards() {
+        let t = TaskConfig {
+            goal_radius: 0.25,
+            dense_scale: 3.0,
+            reach_reward: 7.5,
+            ..Default::default()
+        };
+        for kind in RewardKind::ALL {
+            assert_eq!(t.reward(kind, 0.0), (7.5, true));
+            assert_eq!(
+                t.reward(kind, 0.25),
+                (7.5, true),
+                "{kind}: the edge reaches"
+            );
+            assert!(!t.reward(kind, 0.250_001).1, "{kind}: beyond the edge");
+        }
+        assert_eq!(t.reward(RewardKind::Dense, 0.5), (-1.5, false));
+        assert_eq!(t.reward(RewardKind::Dense, 2.0), (-6.0, false));
+        assert_eq!(t.reward(RewardKind::Sparse, 2.0), (0.0, false));
+    }
+
+    #[test]
+    fn reward_kinds_name_themselves_in_table_order() {
+        assert_eq!(RewardKind::ALL, [RewardKind::Dense, RewardKind::Sparse]);
+        let names: Vec<_> = RewardKind::ALL.iter().map(|k| k.to_string()).collect();
+        assert_eq!(names, ["dense", "sparse"]);
+        for k in RewardKind::ALL {
+            assert_eq!(k.as_str().parse::<RewardKind>(), Ok(k));
+            assert_eq!(k.label(), format!("reward-{k} world"));
+        }
+    }
+
+    #[test]
+    fn random_joints_fill_the_whole_box_independently() {
+        use rand::SeedableRng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let draws: Vec<[f32; 3]> = (0..2000).map(|_| random_joints(&mut rng)).collect();
+        for k in 0..3 {
+            let (lo, hi) = draws.iter().fold((f32::MAX, f32::MIN), |(lo, hi), q| {
+                (lo.min(q[k]), hi.max(q[k]))
+            });
+            assert!(
+                lo >= -JOINT_LIMIT && hi <= JOINT_LIMIT,
+                "joint {k}: [{lo}, {hi}]"
+            );
+            assert!(
+                lo < -0.99 * JOINT_LIMIT && hi > 0.99 * JOINT_LIMIT,
+                "joint {k}: [{lo}, {hi}]"
+            );
+        }
+        assert!(draws.iter().all(|q| q[0] != q[1] && q[1] != q[2]));
+    }
+
+    #[test]
+    fn a_goal_is_the_tip_of_the_joints_drawn_from_the_same_stream() {
+        use rand::SeedableRng;
+        let geom = ArmGeometry::default();
+        let mut a = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let mut b = a.clone();
+        let goals: Vec<[f32; 3]> = (0..50).map(|_| sample_goal(&geom, &mut a)).collect();
+        for g in &goals {
+            assert_eq!(*g, tip_position(&geom, random_joints(&mut b)));
+        }
+        assert!(goals.windows(2).all(|w| w[0] != w[1]));
+    }
+
+    #[test]
     fn reward_names_parse() {
         assert_eq!("dense".parse::<RewardKind>().unwrap(), RewardKind::Dense);
         let e = "dens".parse::<RewardKind>().unwrap_err();
