@@ -343,3 +343,79 @@ fn minibatch_passes_are_bit_for_bit_the_plain_loops() {
         );
     }
 }
+
+#[test]
+fn train_towards_returns_the_loss_before_its_step_and_takes_that_step() {
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let mut net = Mlp::new(&[4, 6, 3], &mut rng).unwrap();
+    let x = random_vec(&mut rng, 4, 1.0);
+    let t = random_vec(&mut rng, 3, 1.0);
+    let mut ws = Workspace::new();
+    let want = loss_single(&net, &x, &t, &mut ws);
+    // The same step by hand: backward with dL/dy = y - t, then params -= lr * grad.
+    let y = net.forward(&x, &mut ws).to_vec();
+    let d: Vec<f32> = y.iter().zip(&t).map(|(a, b)| a - b).collect();
+    net.backward(&x, &d, &mut ws);
+    let mut by_hand = net.clone();
+    by_hand.sgd(&ws.grad().to_vec(), 0.05);
+    let got = net.train_towards(&x, &t, 0.05, &mut ws);
+    assert!(
+        (f64::from(got) - want).abs() <= 1e-6 * want.max(1e-3),
+        "loss {got} vs 0.5 |y - t|^2 = {want}"
+    );
+    assert_eq!(net.params(), by_hand.params());
+}
+
+#[test]
+fn a_batch_step_returns_the_batch_mean_loss_before_the_step() {
+    let mut rng = ChaCha8Rng::seed_from_u64(13);
+    let net = Mlp::new(&[4, 6, 3], &mut rng).unwrap();
+    let batch = 9;
+    let x = random_vec(&mut rng, 4 * batch, 1.0);
+    let t = random_vec(&mut rng, 3 * batch, 1.0);
+    let w: Vec<f32> = (0..batch).map(|b| 0.25 * (b % 4) as f32).collect();
+    let mut ws = BatchWorkspace::new(&net, batch);
+    let y = net.forward_batch(&x, batch, &mut ws).to_vec();
+    // Feature-major: sample b's error of output j is at j * batch + b.
+    let per_sample: Vec<f64> = (0..batch)
+        .map(|b| {
+            (0..3)
+                .map(|j| 0.5 * f64::from(y[j * batch + b] - t[j * batch + b]).powi(2))
+                .sum()
+        })
+        .collect();
+    let mean = per_sample.iter().sum::<f64>() / batch as f64;
+    let total_w: f64 = w.iter().map(|&v| f64::from(v)).sum();
+    let weighted = per_sample
+        .iter()
+        .zip(&w)
+        .map(|(l, &v)| l * f64::from(v))
+        .sum::<f64>()
+        / total_w;
+    let close = |got: f32, want: f64| (f64::from(got) - want).abs() <= 1e-6 * want.max(1e-3);
+    let got = net
+        .clone()
+        .train_batch_towards(&x, &t, batch, 0.05, &mut ws);
+    assert!(close(got, mean), "loss {got} vs the batch mean {mean}");
+    let got = net
+        .clone()
+        .train_batch_towards_weighted(&x, &t, &w, 0.05, &mut ws);
+    assert!(
+        close(got, weighted),
+        "loss {got} vs the weighted mean {weighted}"
+    );
+    assert!((mean - weighted).abs() > 1e-3, "the weights must matter");
+}
+
+#[test]
+fn a_workspace_holds_the_output_of_its_last_forward_pass() {
+    let mut rng = ChaCha8Rng::seed_from_u64(14);
+    let net = Mlp::new(&[3, 5, 2], &mut rng).unwrap();
+    let mut ws = Workspace::new();
+    assert!(ws.output().is_empty(), "no pass yet");
+    let y = net.forward(&[0.3, -0.7, 0.2], &mut ws).to_vec();
+    assert_eq!(ws.output(), &y[..]);
+    let z = net.forward(&[-0.1, 0.4, 0.9], &mut ws).to_vec();
+    assert_ne!(y, z);
+    assert_eq!(ws.output(), &z[..]);
+}

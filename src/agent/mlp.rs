@@ -756,6 +756,38 @@ mod tests {
     }
 
     #[test]
+    fn dist2_is_the_squared_distance_at_every_width() {
+        // Widths below 8 use only the tail loop; 8 and up the 8-wide blocks too.
+        for n in 0..=41 {
+            let a: Vec<f32> = (0..n).map(|i| (i as f32 * 0.37).sin()).collect();
+            let b: Vec<f32> = (0..n).map(|i| (i as f32 * 0.11).cos() - 0.5).collect();
+            let naive: f64 = a
+                .iter()
+                .zip(&b)
+                .map(|(x, y)| f64::from(x - y).powi(2))
+                .sum();
+            let d = f64::from(dist2(&a, &b));
+            assert!(
+                (d - naive).abs() <= 1e-5 * (1.0 + naive),
+                "width {n}: {d} vs {naive}"
+            );
+        }
+    }
+
+    #[test]
+    fn sums_have_the_bits_of_iter_sum_even_for_a_row_of_negative_zeros() {
+        // `iter().sum()` starts from -0.0, so a row of -0.0 sums to -0.0, not 0.0.
+        let mut rows = vec![-0.0f32; 8 * 3];
+        rows[3..6].copy_from_slice(&[1.5, -2.25, 0.125]);
+        let got = sums::<8>(&rows, 3);
+        for (m, g) in got.iter().enumerate() {
+            let want: f32 = rows[m * 3..(m + 1) * 3].iter().sum();
+            assert_eq!(g.to_bits(), want.to_bits(), "row {m}: {g} vs {want}");
+        }
+        assert!(got[0].is_sign_negative() && got[0] == 0.0);
+    }
+
+    #[test]
     fn dot_matches_naive() {
         let a: Vec<f32> = (0..37).map(|i| i as f32 * 0.1).collect();
         let b: Vec<f32> = (0..37).map(|i| 1.0 - i as f32 * 0.05).collect();
