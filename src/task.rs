@@ -198,13 +198,15 @@ mod tests {
 
     #[test]
     fn validation_accepts_each_edge_of_each_range_and_rejects_the_value_beyond() {
+        /// A named change to the default config.
+        type Case<'a> = (&'a str, &'a dyn Fn(&mut TaskConfig));
         let with = |f: &dyn Fn(&mut TaskConfig)| {
             let mut t = TaskConfig::default();
             f(&mut t);
             t.validate()
         };
         assert_eq!(TaskConfig::default().validate(), Ok(()));
-        let ok: [(&str, &dyn Fn(&mut TaskConfig)); 8] = [
+        let ok: [Case; 8] = [
             ("tiny radius", &|t| t.goal_radius = 1e-6),
             ("radius below 1", &|t| t.goal_radius = 0.999),
             ("tiny scale", &|t| t.dense_scale = 1e-6),
@@ -217,7 +219,7 @@ mod tests {
         for (what, f) in ok {
             assert_eq!(with(f), Ok(()), "{what}");
         }
-        let bad: [(&str, &dyn Fn(&mut TaskConfig)); 14] = [
+        let bad: [Case; 14] = [
             ("goal_radius", &|t| t.goal_radius = 0.0),
             ("goal_radius", &|t| t.goal_radius = 1.0),
             ("goal_radius", &|t| t.goal_radius = f32::NAN),

@@ -357,7 +357,7 @@ fn train_towards_returns_the_loss_before_its_step_and_takes_that_step() {
     let d: Vec<f32> = y.iter().zip(&t).map(|(a, b)| a - b).collect();
     net.backward(&x, &d, &mut ws);
     let mut by_hand = net.clone();
-    by_hand.sgd(&ws.grad().to_vec(), 0.05);
+    by_hand.sgd(ws.grad(), 0.05);
     let got = net.train_towards(&x, &t, 0.05, &mut ws);
     assert!(
         (f64::from(got) - want).abs() <= 1e-6 * want.max(1e-3),
