@@ -64,3 +64,16 @@ impl SfaNode {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn clipping_bounds_the_first_n_columns_and_leaves_the_rest() {
+        // Column-major 2 x 3: columns (3, -4), (0.5, -1), (9, -9).
+        let mut y = DMatrix::from_column_slice(2, 3, &[3.0, -4.0, 0.5, -1.0, 9.0, -9.0]);
+        clip_columns(&mut y, 2, 1.5);
+        assert_eq!(y.as_slice(), &[1.5, -1.5, 0.5, -1.0, 9.0, -9.0]);
+    }
+}
