@@ -32,6 +32,14 @@ fn assert_close(analytic: f32, numeric: f64, what: &str) {
     );
 }
 
+/// A returned (f32) loss against the one computed here in f64.
+fn assert_loss(got: f32, want: f64, what: &str) {
+    assert!(
+        (f64::from(got) - want).abs() <= 1e-6 * want.max(1e-3),
+        "{what}: returned {got}, computed {want}"
+    );
+}
+
 fn random_vec(rng: &mut ChaCha8Rng, n: usize, scale: f32) -> Vec<f32> {
     (0..n).map(|_| rng.random_range(-scale..scale)).collect()
 }
@@ -359,10 +367,7 @@ fn train_towards_returns_the_loss_before_its_step_and_takes_that_step() {
     let mut by_hand = net.clone();
     by_hand.sgd(ws.grad(), 0.05);
     let got = net.train_towards(&x, &t, 0.05, &mut ws);
-    assert!(
-        (f64::from(got) - want).abs() <= 1e-6 * want.max(1e-3),
-        "loss {got} vs 0.5 |y - t|^2 = {want}"
-    );
+    assert_loss(got, want, "0.5 |y - t|^2");
     assert_eq!(net.params(), by_hand.params());
 }
 
@@ -375,35 +380,27 @@ fn a_batch_step_returns_the_batch_mean_loss_before_the_step() {
     let t = random_vec(&mut rng, 3 * batch, 1.0);
     let w: Vec<f32> = (0..batch).map(|b| 0.25 * (b % 4) as f32).collect();
     let mut ws = BatchWorkspace::new(&net, batch);
-    let y = net.forward_batch(&x, batch, &mut ws).to_vec();
+    let mean = loss_batch(&net, &x, &t, batch, &mut ws);
+    let y = ws.output().to_vec();
     // Feature-major: sample b's error of output j is at j * batch + b.
-    let per_sample: Vec<f64> = (0..batch)
-        .map(|b| {
-            (0..3)
-                .map(|j| 0.5 * f64::from(y[j * batch + b] - t[j * batch + b]).powi(2))
-                .sum()
-        })
-        .collect();
-    let mean = per_sample.iter().sum::<f64>() / batch as f64;
+    let sample_loss = |b: usize| -> f64 {
+        (0..3)
+            .map(|j| 0.5 * f64::from(y[j * batch + b] - t[j * batch + b]).powi(2))
+            .sum()
+    };
     let total_w: f64 = w.iter().map(|&v| f64::from(v)).sum();
-    let weighted = per_sample
-        .iter()
-        .zip(&w)
-        .map(|(l, &v)| l * f64::from(v))
+    let weighted = (0..batch)
+        .map(|b| sample_loss(b) * f64::from(w[b]))
         .sum::<f64>()
         / total_w;
-    let close = |got: f32, want: f64| (f64::from(got) - want).abs() <= 1e-6 * want.max(1e-3);
     let got = net
         .clone()
         .train_batch_towards(&x, &t, batch, 0.05, &mut ws);
-    assert!(close(got, mean), "loss {got} vs the batch mean {mean}");
+    assert_loss(got, mean, "the batch mean");
     let got = net
         .clone()
         .train_batch_towards_weighted(&x, &t, &w, 0.05, &mut ws);
-    assert!(
-        close(got, weighted),
-        "loss {got} vs the weighted mean {weighted}"
-    );
+    assert_loss(got, weighted, "the weighted mean");
     assert!((mean - weighted).abs() > 1e-3, "the weights must matter");
 }
 
