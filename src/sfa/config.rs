@@ -87,12 +87,13 @@ pub struct SfaConfig {
     /// and a bounded state encoding keeps the ITM and the actor-critic sane.
     pub clip: Option<f32>,
     /// Relative whitening threshold: a covariance eigendirection is dropped when its eigenvalue
-    /// is below `whitening_threshold * largest eigenvalue`. Default 1e-6: moments are accumulated
-    /// from f32 products (epsilon 6e-8, summation error growing with sqrt of the block length),
-    /// so eigenvalues below ~1e-6 of the largest cannot be told from rounding; whitening them
-    /// would amplify rounding noise by > 1000x. Duplicated or constant pixels give exact zeros.
+    /// is at or below `whitening_threshold * largest eigenvalue`. Default 1e-6: moments are
+    /// accumulated from f32 products (epsilon 6e-8, summation error growing with sqrt of the
+    /// block length), so eigenvalues below ~1e-6 of the largest cannot be told from rounding;
+    /// whitening them would amplify rounding noise by > 1000x. Duplicated or constant pixels
+    /// give exact zeros.
     pub whitening_threshold: f64,
-    /// Absolute whitening floor: eigendirections with variance below this are dropped too
+    /// Absolute whitening floor: eigendirections with variance at or below this are dropped too
     /// (catches fields that are constant up to rounding, where the relative test cannot help).
     /// Default 1e-12: a single 1/255 step of one pixel in 50k frames of `[0, 1]` data already has
     /// variance ~3e-10, so only numerical zeros are removed.

@@ -275,8 +275,8 @@ impl LinearSfa64 {
 /// with zero mean (Eq. 2), unit variance (Eq. 3), decorrelated (Eq. 4), and minimal
 /// `Delta = <ydot^2>` (Eq. 1), slowest first.
 ///
-/// Method: eigendecompose `C = U L U^T`, drop directions with eigenvalue below
-/// `max(rel_threshold * L_max, min_variance)`, whiten with `S = U_k L_k^(-1/2)`, eigendecompose
+/// Method: eigendecompose `C = U L U^T`, drop directions with eigenvalue at or below
+/// `max(rel_threshold * L_max, min_variance)` (and any of eigenvalue 0 or less), whiten with `S = U_k L_k^(-1/2)`, eigendecompose
 /// `S^T <xdot xdot^T> S = V D V^T` and take the `out_dim` smallest: `W = (S V)^T`.
 /// If fewer than `out_dim` directions survive, the remaining outputs are zero.
 pub fn solve_linear_sfa_f64(
@@ -363,15 +363,73 @@ mod tests {
 
     #[test]
     fn syrk_matches_full_product() {
-        let x = DMatrix::<f32>::from_fn(300, 50, |i, j| ((i * 7 + j * 13) % 17) as f32 - 8.0);
-        let mut out = DMatrix::<f64>::zeros(300, 300);
-        syrk_upper_add(&x, 50, &mut out);
-        let full = (&x * x.transpose()).map(|v| v as f64);
-        for c in 0..300 {
-            for r in 0..=c {
-                assert_abs_diff_eq!(out[(r, c)], full[(r, c)], epsilon = 1e-3);
+        // d = 300 splits into three even blocks of 100 rows; d = 301 into blocks of 101, 101
+        // and 99, so the last block is cut short. Only the first 50 of 53 columns count.
+        for d in [300, 301] {
+            let x = DMatrix::<f32>::from_fn(d, 53, |i, j| ((i * 7 + j * 13) % 17) as f32 - 8.0);
+            let mut out = DMatrix::<f64>::zeros(d, d);
+            syrk_upper_add(&x, 50, &mut out);
+            let x50 = x.columns(0, 50);
+            let full = (&x50 * x50.transpose()).map(|v| v as f64);
+            for c in 0..d {
+                for r in 0..=c {
+                    assert_abs_diff_eq!(out[(r, c)], full[(r, c)], epsilon = 1e-3);
+                }
             }
         }
+    }
+
+    #[test]
+    fn bytes_for_is_the_heap_that_a_new_accumulator_holds() {
+        // The network sizes its groups of accumulators by this figure (max_accumulator_bytes).
+        for d in [1, 3, 7, 40] {
+            let m = Moments::new(d);
+            let held = (m.mean.len() + m.m2.len() + m.sdd.len()) * std::mem::size_of::<f64>();
+            assert_eq!(Moments::bytes_for(d), held, "dim {d}");
+        }
+    }
+
+    #[test]
+    fn a_block_of_pairs_alone_adds_derivatives_and_leaves_the_samples_as_they_were() {
+        let x = DMatrix::<f64>::from_fn(3, 6, |i, j| (i * 5 + j * j) as f64 * 0.5 - 1.0);
+        let mut m = Moments::new(3);
+        m.add_block(&x, 6, &[]);
+        let (mean0, c0, s0) = m.finish();
+        assert_eq!(s0, DMatrix::zeros(3, 3));
+        m.add_block(&x, 0, &[1, 3]);
+        assert_eq!((m.count(), m.diff_count()), (6, 2));
+        let (mean1, c1, s1) = m.finish();
+        assert_eq!(mean1, mean0);
+        assert_eq!(c1, c0);
+        let d1 = x.column(2) - x.column(1);
+        let d3 = x.column(4) - x.column(3);
+        let want = (&d1 * d1.transpose() + &d3 * d3.transpose()) / 2.0;
+        for (a, b) in s1.iter().zip(want.iter()) {
+            assert_abs_diff_eq!(*a, *b, epsilon = 1e-12);
+        }
+    }
+
+    #[test]
+    fn merging_accumulators_without_samples_keeps_every_moment_finite() {
+        // An empty accumulator, and one of derivative pairs only, merged into an empty one
+        // (the 0/0 of Chan's update must not be reached): the result is the pairs' moments.
+        let x = DMatrix::<f64>::from_fn(2, 4, |i, j| (i + 3 * j) as f64);
+        let mut pairs_only = Moments::new(2);
+        pairs_only.add_block(&x, 0, &[0, 2]);
+        let mut m = Moments::new(2);
+        m.merge(&Moments::new(2));
+        m.merge(&pairs_only);
+        assert_eq!((m.count(), m.diff_count()), (0, 2));
+        let (mean, c, s) = m.finish();
+        assert_eq!(mean, DVector::zeros(2));
+        assert_eq!(c, DMatrix::zeros(2, 2));
+        assert_eq!(s, pairs_only.finish().2);
+        // and samples merged in afterwards are the samples' moments
+        let mut direct = Moments::new(2);
+        direct.add_block(&x, 4, &[]);
+        m.merge(&direct);
+        assert_eq!(m.finish().0, direct.finish().0);
+        assert_eq!(m.finish().1, direct.finish().1);
     }
 
     #[test]
@@ -448,6 +506,92 @@ mod tests {
         let s0 = src.row(0);
         let corr = y.row(0).dot(&s0) / (n as f64) / (s0.dot(&s0) / n as f64).sqrt();
         assert!(corr.abs() > 0.999, "corr = {corr}");
+    }
+
+    /// Moments of 1-D samples alternating -1, +1: mean 0, variance exactly 1.
+    fn unit_variance_1d(n: usize) -> Moments {
+        let x = DMatrix::<f64>::from_fn(1, n, |_, j| if j % 2 == 0 { -1.0 } else { 1.0 });
+        let mut m = Moments::new(1);
+        m.add_block(&x, n, &(0..n - 1).collect::<Vec<_>>());
+        m
+    }
+
+    #[test]
+    fn a_direction_whose_variance_equals_the_floor_is_dropped() {
+        let m = unit_variance_1d(8);
+        assert_eq!(m.finish().1[(0, 0)], 1.0);
+        let floor = |min_variance: f64| SolveParams {
+            rel_threshold: 0.0,
+            min_variance,
+            noise_var: 0.0,
+        };
+        // kept only strictly above the floor
+        assert_eq!(solve_linear_sfa_f64(&m, 1, floor(1.0)).1.dropped, 1);
+        assert_eq!(solve_linear_sfa_f64(&m, 1, floor(0.999)).1.dropped, 0);
+        // A zero-variance direction is never whitened (its 1/sqrt(0) is infinite), even under
+        // a floor below zero, which the config rejects but a caller of SolveParams may pass.
+        let x = DMatrix::<f64>::from_element(1, 6, 0.5);
+        let mut zero = Moments::new(1);
+        zero.add_block(&x, 6, &(0..5).collect::<Vec<_>>());
+        let (l, info) = solve_linear_sfa_f64(&zero, 1, floor(-1.0));
+        assert_eq!((info.dropped, info.missing), (1, 1));
+        assert!(l.w.iter().chain(l.b.iter()).all(|v| v.is_finite()));
+    }
+
+    #[test]
+    fn the_rank_threshold_is_relative_to_the_largest_variance() {
+        // Two independent directions with variances 1e4 and 1: at rel_threshold 1e-3 the
+        // threshold is 1e-3 * 1e4 = 10, so the small direction goes; at 1e-5 it is 0.1 and
+        // both stay.
+        let n = 400;
+        let x = DMatrix::<f64>::from_fn(2, n, |i, t| {
+            let s = if (t / 2) % 2 == 0 { -1.0 } else { 1.0 };
+            let c = if t % 2 == 0 { -1.0 } else { 1.0 };
+            if i == 0 {
+                100.0 * s
+            } else {
+                c
+            }
+        });
+        let mut m = Moments::new(2);
+        m.add_block(&x, n, &(0..n - 1).collect::<Vec<_>>());
+        let rel = |rel_threshold: f64| SolveParams {
+            rel_threshold,
+            min_variance: 0.0,
+            noise_var: 0.0,
+        };
+        assert_eq!(solve_linear_sfa_f64(&m, 2, rel(1e-3)).1.dropped, 1);
+        assert_eq!(solve_linear_sfa_f64(&m, 2, rel(1e-5)).1.dropped, 0);
+    }
+
+    #[test]
+    fn the_largest_weight_of_each_output_is_positive() {
+        // An eigenvector's sign is arbitrary; the solver fixes it so that a feature's sign does
+        // not depend on the eigen-solver's rounding. 8 mixed sines, all 8 outputs, 3 mixings.
+        let n = 3000;
+        for seed in 0..3u64 {
+            let x = DMatrix::<f64>::from_fn(8, n, |i, t| {
+                let f = 0.002 * (i as f64 + 1.0) * (1.0 + 0.3 * seed as f64);
+                let phase = (i as u64 * 7 + seed * 3) as f64;
+                (t as f64 * f * std::f64::consts::TAU + phase).sin()
+                    + 0.3 * ((t * (i + 2)) as f64 * 0.37 + seed as f64).cos()
+            });
+            let mut m = Moments::new(8);
+            m.add_block(&x, n, &(0..n - 1).collect::<Vec<_>>());
+            let (l, info) = solve_linear_sfa_f64(&m, 8, params());
+            assert_eq!(info.missing, 0);
+            for j in 0..8 {
+                let row = l.w.row(j);
+                let big = row
+                    .iter()
+                    .copied()
+                    .fold(0.0f64, |a, v| if v.abs() > a.abs() { v } else { a });
+                assert!(
+                    big > 0.0,
+                    "seed {seed}, output {j}: largest weight {big} of {row}"
+                );
+            }
+        }
     }
 
     #[test]

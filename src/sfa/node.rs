@@ -76,4 +76,28 @@ mod tests {
         clip_columns(&mut y, 2, 1.5);
         assert_eq!(y.as_slice(), &[1.5, -1.5, 0.5, -1.0, 9.0, -9.0]);
     }
+
+    #[test]
+    fn a_node_reports_the_input_width_of_stage_1_and_the_output_width_of_stage_2() {
+        // 5 inputs -> 3 (stage 1) -> 3 + 6 = 9 expanded -> 2 outputs (stage 2). Every width
+        // differs from the others and from 0 and 1, so a node that reported another stage's
+        // width, or a constant, would be caught.
+        let linear = |out: usize, inp: usize| LinearSfa {
+            w: DMatrix::from_fn(out, inp, |i, j| 0.1 * (i + 2 * j) as f32 - 0.3),
+            b: nalgebra::DVector::from_fn(out, |i, _| 0.05 * i as f32),
+        };
+        let node = SfaNode {
+            stage1: linear(3, 5),
+            stage2: linear(2, 9),
+        };
+        assert_eq!((node.in_dim(), node.out_dim()), (5, 2));
+        assert_eq!((node.stage1.in_dim(), node.stage1.out_dim()), (5, 3));
+        // The widths are the ones eval needs: buffers of exactly these sizes work.
+        let x = DMatrix::from_fn(node.in_dim(), 4, |i, j| (i as f32 - j as f32) * 0.2);
+        let mut y1 = DMatrix::zeros(node.stage1.out_dim(), 4);
+        let mut e = DMatrix::zeros(node.stage2.in_dim(), 4);
+        let mut y = DMatrix::zeros(node.out_dim(), 4);
+        node.eval(&x, 4, &mut y1, &mut e, &mut y, None);
+        assert!(y.iter().all(|v| v.is_finite()));
+    }
 }
