@@ -478,3 +478,85 @@ fn a_memo_gives_the_bits_of_computing_every_position() {
         }
     }
 }
+
+#[test]
+fn the_training_report_describes_what_was_trained_and_the_cache_changes_nothing() {
+    // 700 frames in two sequences; layer 0 is 3x3 nodes of 8x8 inputs -> 12, layer 1 one node
+    // of 3x3x12 = 108 inputs -> 6. A quadratic expansion of r inputs has r + r(r+1)/2 values.
+    let data = moving_blob(16, 16, &[400, 300], 31);
+    for shared in [true, false] {
+        let cfg = SfaConfig {
+            chunk_frames: 256,
+            ..small_cfg(shared)
+        };
+        let (net, rep) = train(&cfg, &data.frames(), 0, false).unwrap();
+        assert_eq!((rep.frames, rep.sequences, rep.layers.len()), (700, 2, 2));
+        let nodes0 = if shared { 1 } else { 9 };
+        let want = [
+            // (positions, distinct nodes, input, expanded, samples per node, cached, out_dim)
+            (
+                9,
+                nodes0,
+                64,
+                12 + 78,
+                if shared { 9 * 700 } else { 700 },
+                true,
+                12,
+            ),
+            (1, 1, 108, 16 + 136, 700, false, 6),
+        ];
+        for (l, (r, w)) in rep.layers.iter().zip(want).enumerate() {
+            let got = (
+                r.positions,
+                r.distinct_nodes,
+                r.input_dim,
+                r.expanded_dim,
+                r.samples_per_node,
+                r.cached_outputs,
+            );
+            assert_eq!(got, (w.0, w.1, w.2, w.3, w.4 as u64, w.5), "layer {l}");
+            assert_eq!((r.layer, r.share_weights), (l, shared));
+            for d in [&r.stage1_dropped, &r.stage2_dropped] {
+                let v = &d.per_node;
+                assert_eq!(v.len(), w.1, "layer {l}: one count per distinct node");
+                assert_eq!(d.min, *v.iter().min().unwrap(), "layer {l}");
+                assert_eq!(d.max, *v.iter().max().unwrap(), "layer {l}");
+                let mean = v.iter().sum::<usize>() as f64 / v.len() as f64;
+                assert_eq!(d.mean, mean, "layer {l}");
+            }
+            assert_eq!(r.delta.len(), w.1);
+            // a node's Delta values are its outputs that whitening left
+            let short: usize = r.delta.iter().map(|d| w.6 - d.len()).sum();
+            assert!(r.missing_outputs >= short, "layer {l}");
+            assert!(r.seconds > 0.0);
+        }
+        assert!(rep.seconds >= rep.layers.iter().map(|r| r.seconds).sum::<f64>());
+        // output_delta is Eq. (1) of the final network's features on the training frames
+        let f = features(&net, &data);
+        let want = sfa_icac::sfa::metrics::delta_f32(&f, 6, &[400, 300]);
+        assert_eq!(rep.output_delta.len(), 6);
+        for (a, b) in rep.output_delta.iter().zip(&want) {
+            assert!((a - b).abs() <= 1e-6 * b.abs().max(1.0), "{a} vs {b}");
+        }
+        // Layer 0's outputs take 700 x 108 floats = 302,400 bytes: cached at exactly that
+        // budget, recomputed one byte below it, and the model is the same either way.
+        for (bytes, cached) in [(302_400, true), (302_399, false)] {
+            let c = SfaConfig {
+                cache_bytes: bytes,
+                ..cfg.clone()
+            };
+            let (net2, rep2) = train(&c, &data.frames(), 0, false).unwrap();
+            assert_eq!(rep2.layers[0].cached_outputs, cached, "cache_bytes {bytes}");
+            let (f, f2) = (features(&net, &data), features(&net2, &data));
+            let worst = f
+                .iter()
+                .zip(&f2)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0f32, f32::max);
+            assert!(
+                worst < 1e-3,
+                "shared {shared}, cache_bytes {bytes}: {worst}"
+            );
+        }
+    }
+}
