@@ -645,13 +645,21 @@ pub struct TrainReport {
     pub seconds: f64,
 }
 
-/// Deterministic seed for the sampled noise of one (layer, chunk, position).
+/// Deterministic seed for the sampled noise of one (layer, chunk, position) of the training
+/// run `seed`. The seed and then each coordinate in turn go through the splitmix64 finalizer,
+/// so any two tuples get unrelated seeds. (A single xor of the four, as before, gave seed 1's
+/// position 0 the noise of seed 0's position 1.)
 fn noise_seed(seed: u64, l: usize, chunk: usize, p: usize) -> u64 {
-    let mut z = seed ^ ((l as u64) << 56) ^ ((chunk as u64) << 20) ^ (p as u64);
-    // splitmix64 finalizer
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
+    let mix = |mut z: u64| {
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    };
+    let mut z = mix(seed.wrapping_add(0x9e37_79b9_7f4a_7c15));
+    for v in [l, chunk, p] {
+        z = mix(z ^ v as u64);
+    }
+    z
 }
 
 /// Fixed number of partial accumulators of a shared-weight layer (deterministic result,
@@ -1028,4 +1036,30 @@ pub fn train_interruptible(
         seconds: t_all.elapsed().as_secs_f64(),
     };
     Ok((net, report))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_layer_chunk_and_position_draws_its_own_noise() {
+        // Sampled noise (NoiseMode::Sampled) seeds one ChaCha stream per (layer, chunk,
+        // position) of a training seed: two of them sharing a stream would add the same noise
+        // twice, in one run or in two runs of different seeds.
+        let mut seen = std::collections::HashSet::new();
+        for seed in [0u64, 1, 12_345, u64::MAX >> 1] {
+            for l in 0..3 {
+                for chunk in 0..8 {
+                    for p in 0..300 {
+                        let z = noise_seed(seed, l, chunk, p);
+                        assert!(
+                            seen.insert(z),
+                            "seed {seed}, layer {l}, chunk {chunk}, p {p}"
+                        );
+                    }
+                }
+            }
+        }
+    }
 }
