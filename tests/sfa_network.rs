@@ -201,6 +201,24 @@ fn wiring_matches_naive_reference_and_is_local() {
 }
 
 #[test]
+fn an_evaluator_takes_as_many_frames_at_once_as_it_was_made_for() {
+    let net = SfaNetwork::with_random_weights(&small_cfg(false), 1).unwrap();
+    assert_eq!(SfaForward::new(&net).batch(), 1);
+    assert_eq!(
+        SfaForward::with_batch(&net, 0).batch(),
+        1,
+        "at least one frame"
+    );
+    let mut fw = SfaForward::with_batch(&net, 7);
+    assert_eq!(fw.batch(), 7);
+    // a call of batch() frames gives the features of each frame alone
+    let data = moving_blob(16, 16, &[7], 3);
+    let mut out = vec![0.0; 7 * 6];
+    fw.forward_many(&net, &data.pixels, &mut out);
+    assert_eq!(out, features(&net, &data));
+}
+
+#[test]
 fn batch_equals_single_frame() {
     for shared in [true, false] {
         let net = SfaNetwork::with_random_weights(&small_cfg(shared), 1).unwrap();
