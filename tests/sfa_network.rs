@@ -219,6 +219,20 @@ fn an_evaluator_takes_as_many_frames_at_once_as_it_was_made_for() {
 }
 
 #[test]
+#[should_panic(expected = "SfaForward was built for a network of another geometry")]
+fn an_evaluator_refuses_a_network_of_another_geometry() {
+    // Same input size and output width, another reduce_dim in layer 0: the evaluator's
+    // buffers do not fit, and it must say so rather than compute with them.
+    let net = SfaNetwork::with_random_weights(&small_cfg(true), 1).unwrap();
+    let mut cfg = small_cfg(true);
+    cfg.layers[0].reduce_dim = 10;
+    let other = SfaNetwork::with_random_weights(&cfg, 1).unwrap();
+    let mut fw = SfaForward::new(&net);
+    let mut out = vec![0.0; 6];
+    fw.forward(&other, &[0u8; 256], &mut out);
+}
+
+#[test]
 fn batch_equals_single_frame() {
     for shared in [true, false] {
         let net = SfaNetwork::with_random_weights(&small_cfg(shared), 1).unwrap();
