@@ -233,6 +233,23 @@ fn an_evaluator_refuses_a_network_of_another_geometry() {
 }
 
 #[test]
+fn a_network_reports_its_config_geometry_and_nodes() {
+    for shared in [true, false] {
+        let cfg = small_cfg(shared);
+        let net = SfaNetwork::with_random_weights(&cfg, 4).unwrap();
+        assert_eq!(net.config(), &cfg);
+        assert_eq!(net.geometry(), cfg.geometry().as_slice());
+        assert_eq!(net.geometry().len(), 2);
+        assert_eq!(net.input_size(), (16, 16));
+        assert_eq!(net.output_dim(), 6);
+        let nodes: Vec<usize> = (0..2).map(|l| net.layer_nodes(l).len()).collect();
+        assert_eq!(nodes, [if shared { 1 } else { 9 }, 1]);
+        assert_eq!(net.layer_nodes(0)[0].in_dim(), 64);
+        assert_eq!(net.layer_nodes(1)[0].out_dim(), 6);
+    }
+}
+
+#[test]
 fn batch_equals_single_frame() {
     for shared in [true, false] {
         let net = SfaNetwork::with_random_weights(&small_cfg(shared), 1).unwrap();
