@@ -609,3 +609,34 @@ fn the_training_report_describes_what_was_trained_and_the_cache_changes_nothing(
         }
     }
 }
+
+#[test]
+fn a_three_layer_network_reports_the_delta_of_its_own_features() {
+    // 16x16 -> 4x4 nodes of 4x4 fields -> 2x2 nodes of 2x2 -> one node of 2x2. Layers 0 and 1
+    // are cached; the report's output_delta is computed from layer 1's cached outputs through
+    // layer 2, and must be Eq. (1) of the features that the network itself gives.
+    let layer = |field, stride, reduce_dim, out_dim| LayerConfig {
+        field,
+        stride,
+        reduce_dim,
+        out_dim,
+        share_weights: true,
+    };
+    let cfg = SfaConfig {
+        input_width: 16,
+        input_height: 16,
+        layers: vec![layer(4, 4, 8, 8), layer(2, 2, 10, 8), layer(2, 1, 10, 4)],
+        chunk_frames: 300,
+        ..SfaConfig::default()
+    };
+    let data = moving_blob(16, 16, &[500, 400], 41);
+    let (net, rep) = train(&cfg, &data.frames(), 0, false).unwrap();
+    let cached: Vec<bool> = rep.layers.iter().map(|l| l.cached_outputs).collect();
+    assert_eq!(cached, [true, true, false]);
+    let f = features(&net, &data);
+    let want = sfa_icac::sfa::metrics::delta_f32(&f, 4, &[500, 400]);
+    assert_eq!(rep.output_delta.len(), 4);
+    for (a, b) in rep.output_delta.iter().zip(&want) {
+        assert!((a - b).abs() <= 1e-5 * b.abs().max(1.0), "{a} vs {b}");
+    }
+}
