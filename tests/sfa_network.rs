@@ -281,6 +281,35 @@ fn sampled_noise_mode_trains() {
 }
 
 #[test]
+fn sampled_noise_has_the_effect_that_expected_noise_models() {
+    // Expected mode adds the noise's moments (C + v I, <xdot xdot^T> + 2 v I); sampled mode
+    // draws the noise. On enough samples both give the same stage-2 Delta values, and both
+    // differ from training without noise.
+    let data = moving_blob(16, 16, &[1500], 8);
+    let with = |noise_mode, noise_std| SfaConfig {
+        noise_mode,
+        noise_std,
+        ..small_cfg(true)
+    };
+    let delta = |cfg: &SfaConfig| {
+        train(cfg, &data.frames(), 2, false).unwrap().1.layers[0].delta[0].clone()
+    };
+    let expected = delta(&with(NoiseMode::Expected, 0.2));
+    let sampled = delta(&with(NoiseMode::Sampled, 0.2));
+    let none = delta(&with(NoiseMode::Sampled, 0.0));
+    for (k, (e, s)) in expected.iter().zip(&sampled).enumerate() {
+        assert!(
+            (e - s).abs() <= 0.05 * e,
+            "output {k}: expected {e}, sampled {s}"
+        );
+    }
+    assert!(
+        none[0] < 0.5 * sampled[0],
+        "no noise {none:?} vs sampled {sampled:?}"
+    );
+}
+
+#[test]
 fn uniform_floor_is_rank_deficient_but_finite() {
     // unshared 3x3 nodes: nodes of the bottom row see mostly the uniform floor
     let mut data = moving_blob(16, 16, &[1200], 6);
