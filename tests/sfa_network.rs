@@ -359,6 +359,10 @@ fn input_errors_are_clear() {
         other => panic!("wrong error {other}"),
     }
     assert!(e.to_string().contains("layer 0") && e.to_string().contains("64"));
+    // Just enough samples: a shared node of layer 0 sees 108 frames x 9 positions = 972
+    // samples of 64 inputs, and layer 1's one node 108 samples of exactly 108 inputs.
+    let enough = moving_blob(16, 16, &[108], 1);
+    train(&small_cfg(true), &enough.frames(), 0, false).expect("108 samples of 108 inputs");
     // invalid config
     let mut cfg = small_cfg(true);
     cfg.layers[0].stride = 3;
@@ -668,4 +672,23 @@ fn a_three_layer_network_reports_the_delta_of_its_own_features() {
     for (a, b) in rep.output_delta.iter().zip(&want) {
         assert!((a - b).abs() <= 1e-5 * b.abs().max(1.0), "{a} vs {b}");
     }
+}
+
+#[test]
+fn unshared_nodes_trained_in_several_groups_give_the_model_of_one_group() {
+    // An accumulator of d inputs holds 2 d^2 + d f64s: 66,048 bytes for layer 0's 64 inputs,
+    // 130,320 for its 90 expanded values. A budget of two expanded accumulators trains the
+    // nine nodes in groups of 3 (stage 1) and 2 (stage 2) instead of all at once; each node's
+    // moments are the same either way. (The training's progress steps are checked too, in
+    // debug builds: the bar counts every group's pass.)
+    let data = moving_blob(16, 16, &[600], 5);
+    let whole = small_cfg(false);
+    let grouped = SfaConfig {
+        max_accumulator_bytes: 2 * 130_320,
+        ..whole.clone()
+    };
+    let (a, _) = train(&whole, &data.frames(), 0, false).unwrap();
+    let (b, _) = train(&grouped, &data.frames(), 0, false).unwrap();
+    assert_eq!(a.layer_nodes(0), b.layer_nodes(0));
+    assert_eq!(a.layer_nodes(1), b.layer_nodes(1));
 }

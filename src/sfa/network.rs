@@ -1002,6 +1002,8 @@ pub fn train_interruptible(
             tr.cache = Some((l, out));
             pb.inc(1);
         }
+        // The bar's length counts every chunk of every pass and the caching: it ends full.
+        debug_assert_eq!(pb.position(), steps as u64, "layer {l}: progress steps");
         pb.finish_and_clear();
         reports.push(LayerReport {
             layer: l,
