@@ -370,7 +370,7 @@ mod tests {
             let mut out = DMatrix::<f64>::zeros(d, d);
             syrk_upper_add(&x, 50, &mut out);
             let x50 = x.columns(0, 50);
-            let full = (&x50 * x50.transpose()).map(|v| v as f64);
+            let full = (x50 * x50.transpose()).map(|v| v as f64);
             for c in 0..d {
                 for r in 0..=c {
                     assert_abs_diff_eq!(out[(r, c)], full[(r, c)], epsilon = 1e-3);
