@@ -197,4 +197,31 @@ fn every_field_of_a_transition_survives_the_wrap_around_at_any_width() {
             );
         }
     }
+    // A minibatch of the whole buffer (batch >= len: each slot once, in slot order) scatters
+    // every field into its feature-major row at this width too. Slot k holds the last push
+    // p with p % cap == k.
+    let mut mb = MiniBatch::with_capacity(d, a, 8);
+    buf.sample(8, &mut ChaCha8Rng::seed_from_u64(0), &mut mb);
+    assert_eq!(mb.len, cap);
+    for k in 0..cap {
+        let p = (0..11).filter(|p| p % cap == k).max().unwrap();
+        let (obs, action, next_obs, reward, terminal, r_int) = t(p);
+        for f in 0..d {
+            assert_eq!(mb.obs[f * cap + k], obs[f], "obs {f} of slot {k}");
+            assert_eq!(
+                mb.next_obs[f * cap + k],
+                next_obs[f],
+                "next_obs {f} of slot {k}"
+            );
+        }
+        for f in 0..a {
+            assert_eq!(mb.actions[f * cap + k], action[f], "action {f} of slot {k}");
+        }
+        let term = if terminal { 1.0 } else { 0.0 };
+        assert_eq!(
+            (mb.rewards[k], mb.terminals[k], mb.intrinsic[k]),
+            (reward, term, r_int),
+            "slot {k}"
+        );
+    }
 }
