@@ -225,3 +225,13 @@ fn every_field_of_a_transition_survives_the_wrap_around_at_any_width() {
         );
     }
 }
+
+#[test]
+fn a_minibatch_made_for_a_capacity_holds_that_many_samples_without_growing() {
+    // The learner makes its minibatch once; sampling up to the capacity must not allocate.
+    let mb = MiniBatch::with_capacity(3, 2, 10);
+    assert_eq!(mb.len, 0);
+    assert!(mb.obs.capacity() >= 30 && mb.next_obs.capacity() >= 30);
+    assert!(mb.actions.capacity() >= 20);
+    assert!(mb.rewards.capacity() >= 10 && mb.terminals.capacity() >= 10);
+}
