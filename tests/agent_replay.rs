@@ -214,8 +214,8 @@ fn every_field_of_a_transition_survives_the_wrap_around_at_any_width() {
                 "next_obs {f} of slot {k}"
             );
         }
-        for f in 0..a {
-            assert_eq!(mb.actions[f * cap + k], action[f], "action {f} of slot {k}");
+        for (f, &v) in action.iter().enumerate() {
+            assert_eq!(mb.actions[f * cap + k], v, "action {f} of slot {k}");
         }
         let term = if terminal { 1.0 } else { 0.0 };
         assert_eq!(

@@ -529,11 +529,21 @@ mod tests {
         assert_eq!(solve_linear_sfa_f64(&m, 1, floor(1.0)).1.dropped, 1);
         assert_eq!(solve_linear_sfa_f64(&m, 1, floor(0.999)).1.dropped, 0);
         // A zero-variance direction is never whitened (its 1/sqrt(0) is infinite), even under
-        // a floor below zero, which the config rejects but a caller of SolveParams may pass.
-        let x = DMatrix::<f64>::from_element(1, 6, 0.5);
-        let mut zero = Moments::new(1);
+        // negative thresholds, which the config rejects but a caller of SolveParams may pass:
+        // variances 1 and 0, threshold max(-1 * 1, -1) = -1.
+        let x = DMatrix::<f64>::from_fn(2, 6, |i, j| match i {
+            0 if j % 2 == 0 => -1.0,
+            0 => 1.0,
+            _ => 0.5,
+        });
+        let mut zero = Moments::new(2);
         zero.add_block(&x, 6, &(0..5).collect::<Vec<_>>());
-        let (l, info) = solve_linear_sfa_f64(&zero, 1, floor(-1.0));
+        let negative = SolveParams {
+            rel_threshold: -1.0,
+            min_variance: -1.0,
+            noise_var: 0.0,
+        };
+        let (l, info) = solve_linear_sfa_f64(&zero, 2, negative);
         assert_eq!((info.dropped, info.missing), (1, 1));
         assert!(l.w.iter().chain(l.b.iter()).all(|v| v.is_finite()));
     }
