@@ -177,3 +177,25 @@ pub mod f32_blob {
         d.deserialize_any(BlobVisitor)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Debug, serde::Deserialize)]
+    struct Weights {
+        #[serde(with = "f32_blob")]
+        #[allow(dead_code)]
+        w: Vec<f32>,
+    }
+
+    #[test]
+    fn a_weight_field_of_the_wrong_type_says_what_it_expected() {
+        let e = serde_json::from_str::<Weights>(r#"{"w": "not weights"}"#).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("expected an array of f32 or a checkpoint blob reference"),
+            "{e}"
+        );
+    }
+}
