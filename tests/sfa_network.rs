@@ -629,7 +629,7 @@ fn the_training_report_describes_what_was_trained_and_the_cache_changes_nothing(
             };
             let (net2, rep2) = train(&c, &data.frames(), 0, false).unwrap();
             assert_eq!(rep2.layers[0].cached_outputs, cached, "cache_bytes {bytes}");
-            let (f, f2) = (features(&net, &data), features(&net2, &data));
+            let f2 = features(&net2, &data);
             let worst = f
                 .iter()
                 .zip(&f2)

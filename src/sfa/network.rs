@@ -769,7 +769,7 @@ impl Trainer<'_> {
             let k = PARTIALS.min(npos);
             vec![(0..k).map(|i| (i..npos).step_by(k).collect()).collect()]
         } else {
-            let per = (self.cfg.max_accumulator_bytes / Moments::bytes_for(dim)).max(1);
+            let per = self.group_size(dim);
             (0..npos)
                 .collect::<Vec<_>>()
                 .chunks(per)
@@ -854,12 +854,17 @@ impl Trainer<'_> {
         Ok(results)
     }
 
+    /// Unshared nodes whose accumulators of `dim` inputs fit `max_accumulator_bytes` (at
+    /// least one): the positions of one pass of [`Trainer::pass`].
+    fn group_size(&self, dim: usize) -> usize {
+        (self.cfg.max_accumulator_bytes / Moments::bytes_for(dim)).max(1)
+    }
+
     fn groups_count(&self, g: &LayerGeom, dim: usize) -> usize {
         if g.share_weights {
             1
         } else {
-            let per = (self.cfg.max_accumulator_bytes / Moments::bytes_for(dim)).max(1);
-            g.positions().div_ceil(per)
+            g.positions().div_ceil(self.group_size(dim))
         }
     }
 }
