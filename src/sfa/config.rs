@@ -369,6 +369,200 @@ mod tests {
         assert!(c.validate().unwrap_err().contains("noise_std"));
     }
 
+    /// A small valid two-layer network on a non-square input (6 wide, 4 high), so that a
+    /// check that mixed up width and height, or a layer's grid and the one below, would show.
+    /// Layer 0: fields of 2 with stride 2 -> 3 x 2 nodes, in_dim 4, reduce 3 -> 9 expanded,
+    /// 2 outputs. Layer 1: fields of 2 with stride 1 on the 3 x 2 grid -> 2 x 1 nodes, in_dim
+    /// 2 * 2 * 2 = 8.
+    fn tiny() -> SfaConfig {
+        SfaConfig {
+            input_width: 6,
+            input_height: 4,
+            layers: vec![
+                LayerConfig {
+                    field: 2,
+                    stride: 2,
+                    reduce_dim: 3,
+                    out_dim: 2,
+                    share_weights: true,
+                },
+                LayerConfig {
+                    field: 2,
+                    stride: 1,
+                    reduce_dim: 8,
+                    out_dim: 44,
+                    share_weights: false,
+                },
+            ],
+            ..SfaConfig::default()
+        }
+    }
+
+    #[test]
+    fn every_check_accepts_its_bound_and_rejects_the_value_beyond() {
+        tiny().validate().unwrap();
+        // (what is changed, accepted?, a part of the message when rejected)
+        type Edit = fn(&mut SfaConfig);
+        let cases: Vec<(&str, Edit, Option<&str>)> = vec![
+            ("width 0", |c| c.input_width = 0, Some("input_width = 0")),
+            ("height 0", |c| c.input_height = 0, Some("input_height = 0")),
+            ("no layers", |c| c.layers.clear(), Some("layers is empty")),
+            ("noise 0", |c| c.noise_std = 0.0, None),
+            ("noise < 0", |c| c.noise_std = -1e-300, Some("noise_std")),
+            (
+                "noise inf",
+                |c| c.noise_std = f64::INFINITY,
+                Some("noise_std"),
+            ),
+            ("noise NaN", |c| c.noise_std = f64::NAN, Some("noise_std")),
+            ("no clip", |c| c.clip = None, None),
+            ("clip tiny", |c| c.clip = Some(1e-30), None),
+            ("clip 0", |c| c.clip = Some(0.0), Some("clip = Some(0)")),
+            ("clip inf", |c| c.clip = Some(f32::INFINITY), Some("clip")),
+            ("clip NaN", |c| c.clip = Some(f32::NAN), Some("clip")),
+            ("white 0", |c| c.whitening_threshold = 0.0, None),
+            ("white < 1", |c| c.whitening_threshold = 0.999, None),
+            (
+                "white 1",
+                |c| c.whitening_threshold = 1.0,
+                Some("whitening_threshold = 1"),
+            ),
+            (
+                "white < 0",
+                |c| c.whitening_threshold = -1e-9,
+                Some("whitening_threshold"),
+            ),
+            (
+                "white NaN",
+                |c| c.whitening_threshold = f64::NAN,
+                Some("whitening_threshold"),
+            ),
+            ("floor 0", |c| c.min_variance = 0.0, None),
+            (
+                "floor < 0",
+                |c| c.min_variance = -1e-300,
+                Some("min_variance"),
+            ),
+            (
+                "floor inf",
+                |c| c.min_variance = f64::INFINITY,
+                Some("min_variance"),
+            ),
+            ("chunk 2", |c| c.chunk_frames = 2, None),
+            ("chunk 1", |c| c.chunk_frames = 1, Some("chunk_frames = 1")),
+            (
+                "field 0",
+                |c| c.layers[0].field = 0,
+                Some("layers[0].field = 0"),
+            ),
+            // The smaller side (the height, 4) bounds the field; 4 = 0 (mod stride 2) tiles
+            // (alone: layer 1 would not fit on the 2 x 1 grid it leaves).
+            (
+                "field = height",
+                |c| {
+                    c.layers.truncate(1);
+                    c.layers[0].field = 4;
+                },
+                None,
+            ),
+            (
+                "field > height",
+                |c| c.layers[0].field = 5,
+                Some("must be in 1..=4"),
+            ),
+            (
+                "stride 0",
+                |c| c.layers[0].stride = 0,
+                Some("layers[0].stride = 0"),
+            ),
+            // 6 - 2 = 4 is not a multiple of 3 (width); 4 - 2 = 2 is not either (height).
+            ("stride 3", |c| c.layers[0].stride = 3, Some("(width)")),
+            // Width 6 - 2 = 4 tiles with stride 4, the height's 4 - 2 = 2 does not.
+            ("stride 4", |c| c.layers[0].stride = 4, Some("(height)")),
+            (
+                "reduce 0",
+                |c| c.layers[0].reduce_dim = 0,
+                Some("layers[0].reduce_dim = 0"),
+            ),
+            ("reduce = in", |c| c.layers[0].reduce_dim = 4, None),
+            (
+                "reduce > in",
+                |c| c.layers[0].reduce_dim = 5,
+                Some("must be in 1..=4"),
+            ),
+            (
+                "out 0",
+                |c| c.layers[0].out_dim = 0,
+                Some("layers[0].out_dim = 0"),
+            ),
+            // reduce_dim 3 expands to 3 + 6 = 9 (and layer 1's in_dim grows with out_dim).
+            ("out = expanded", |c| c.layers[0].out_dim = 9, None),
+            (
+                "out > expanded",
+                |c| c.layers[0].out_dim = 10,
+                Some("must be in 1..=9"),
+            ),
+            // Layer 1 sees layer 0's 3 x 2 grid of 2 channels: in_dim 8, field <= 2.
+            (
+                "reduce > in, layer 1",
+                |c| c.layers[1].reduce_dim = 9,
+                Some("layers[1].reduce_dim = 9: must be in 1..=8"),
+            ),
+            (
+                "field > grid, layer 1",
+                |c| c.layers[1].field = 3,
+                Some("the 3x2 nodes below"),
+            ),
+            // reduce 8 expands to 8 + 36 = 44.
+            (
+                "out > expanded, layer 1",
+                |c| c.layers[1].out_dim = 45,
+                Some("must be in 1..=44"),
+            ),
+        ];
+        for (what, edit, rejected) in cases {
+            let mut c = tiny();
+            edit(&mut c);
+            match (c.validate(), rejected) {
+                (Ok(()), None) => {}
+                (Err(e), Some(part)) => assert!(e.contains(part), "{what}: {e}"),
+                (r, _) => panic!("{what}: expected {rejected:?}, got {r:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn geometry_follows_each_layer_from_the_grid_below() {
+        let c = tiny();
+        let g = c.geometry();
+        assert_eq!(g.len(), 2);
+        let l0 = &g[0];
+        assert_eq!((l0.in_w, l0.in_h, l0.in_ch), (6, 4, 1));
+        assert_eq!((l0.field, l0.stride, l0.nodes_x, l0.nodes_y), (2, 2, 3, 2));
+        assert_eq!(
+            (l0.in_dim, l0.reduce_dim, l0.exp_dim, l0.out_dim),
+            (4, 3, 9, 2)
+        );
+        assert_eq!((l0.positions(), l0.distinct_nodes()), (6, 1));
+        assert_eq!((l0.in_len(), l0.out_len()), (24, 12));
+        let l1 = &g[1];
+        assert_eq!((l1.in_w, l1.in_h, l1.in_ch), (3, 2, 2));
+        assert_eq!((l1.field, l1.stride, l1.nodes_x, l1.nodes_y), (2, 1, 2, 1));
+        assert_eq!(
+            (l1.in_dim, l1.reduce_dim, l1.exp_dim, l1.out_dim),
+            (8, 8, 44, 44)
+        );
+        assert!(!l1.share_weights);
+        assert_eq!((l1.positions(), l1.distinct_nodes()), (2, 2));
+        assert_eq!((l1.in_len(), l1.out_len()), (12, 88));
+        assert_eq!(c.output_dim(), 88);
+        let none = SfaConfig {
+            layers: vec![],
+            ..SfaConfig::default()
+        };
+        assert_eq!(none.output_dim(), 0);
+    }
+
     #[test]
     fn config_roundtrips_json_and_rejects_unknown_fields() {
         let c = SfaConfig::default();

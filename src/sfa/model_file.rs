@@ -166,3 +166,56 @@ impl SfaNetwork {
         ))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sfa::config::LayerConfig;
+
+    /// The bytes of a file whose container is sound (magic, version, checksum) but whose
+    /// header declares `declared` payload floats and whose payload holds `floats` of them.
+    fn file_with(declared: i64, floats: i64) -> (Vec<u8>, usize) {
+        let cfg = SfaConfig {
+            input_width: 4,
+            input_height: 4,
+            layers: vec![LayerConfig {
+                field: 2,
+                stride: 2,
+                reduce_dim: 2,
+                out_dim: 2,
+                share_weights: true,
+            }],
+            ..SfaConfig::default()
+        };
+        let net = SfaNetwork::with_random_weights(&cfg, 3).unwrap();
+        let nf = payload_floats(&net.geom);
+        let header = Header {
+            config: cfg,
+            geometry: net.geom.clone(),
+            metadata: serde_json::json!({}),
+            payload_floats: (nf as i64 + declared) as u64,
+        };
+        let payload = vec![0u8; (nf as i64 + floats) as usize * 4];
+        let hj = serde_json::to_vec(&header).unwrap();
+        (container::encode(&KIND, &hj, &payload), nf)
+    }
+
+    #[test]
+    fn a_payload_size_that_disagrees_with_the_geometry_is_corrupt_either_way() {
+        let p = Path::new("m.sfa");
+        let (good, nf) = file_with(0, 0);
+        // stage 1: 2 x 4 + 2, stage 2: 2 x 5 + 2 floats
+        assert_eq!(nf, 22);
+        SfaNetwork::from_bytes(&good, p).unwrap();
+        // The count declared is wrong, the payload right; then the other way round.
+        for (declared, floats) in [(1, 0), (0, 1), (-1, -1)] {
+            let (bytes, _) = file_with(declared, floats);
+            match SfaNetwork::from_bytes(&bytes, p) {
+                Err(SfaError::Corrupt { detail, .. }) => {
+                    assert!(detail.contains("the geometry needs 22 floats"), "{detail}")
+                }
+                other => panic!("declared {declared}, payload {floats}: {other:?}"),
+            }
+        }
+    }
+}
