@@ -1,6 +1,10 @@
 //! One agent step (act + learn, including the batch-1000 critic update, and for ICAC the ITM
 //! and forward-model update) with a replay buffer pre-filled with 100k transitions.
 //!
+//! Beside it, the replay sampling alone (1,000 transitions gathered and transposed), from one
+//! buffer and from 8 in turn (as in a lock-step group of 8 runs, whose buffers do not fit the
+//! caches together).
+//!
 //! Run: `cargo bench --bench agent_step`. The observation stream imitates the real one: a
 //! 3-DoF arm random walk (+-10 degrees per joint per step, joints in +-90 degrees) mapped to 16
 //! smooth unit-variance "slow features", followed by a fixed goal xyz (19 floats).
@@ -8,6 +12,7 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use sfa_icac::agent::replay::MiniBatch;
 use sfa_icac::agent::{
     Agent, Cacla, CaclaConfig, Icac, IcacConfig, ItmConfig, ReplayBuffer, Transition,
 };
@@ -107,6 +112,30 @@ fn step<A: Agent>(agent: &mut A, arm: &mut FakeArm) {
 fn bench(c: &mut Criterion) {
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let mut arm = FakeArm::new(&mut rng);
+
+    // The sampling alone: 8 buffers of 100k (~17 MB each), one minibatch of 1,000 from each.
+    let mut buffers: Vec<ReplayBuffer> = (0..8)
+        .map(|_| {
+            let mut r = ReplayBuffer::new(OBS, ACT, 1_000_000).unwrap();
+            fill_replay(&mut r, &mut arm, &mut rng, 100_000);
+            r
+        })
+        .collect();
+    let mut mb = MiniBatch::with_capacity(OBS, ACT, 1000);
+    c.bench_function("replay sample (100k, batch 1000)", |b| {
+        b.iter(|| buffers[0].sample(1000, &mut rng, &mut mb))
+    });
+    c.bench_function(
+        "replay sample, 8 buffers in turn (100k each, batch 1000)",
+        |b| {
+            b.iter(|| {
+                for r in buffers.iter_mut() {
+                    r.sample(1000, &mut rng, &mut mb);
+                }
+            })
+        },
+    );
+    drop(buffers);
 
     let mut cacla = Cacla::new(OBS, ACT, &CaclaConfig::default(), 1).unwrap();
     fill_replay(cacla.replay_mut(), &mut arm, &mut rng, 100_000);
