@@ -401,7 +401,7 @@ mod tests {
     #[test]
     fn every_check_accepts_its_bound_and_rejects_the_value_beyond() {
         tiny().validate().unwrap();
-        // (what is changed, accepted?, a part of the message when rejected)
+        // (what is changed, the edit, None when it is accepted or a part of the error)
         type Edit = fn(&mut SfaConfig);
         let cases: Vec<(&str, Edit, Option<&str>)> = vec![
             ("width 0", |c| c.input_width = 0, Some("input_width = 0")),

@@ -228,7 +228,7 @@ mod tests {
         assert_eq!(r2.len(), 2);
         assert_abs_diff_eq!(r2[0], 1.0, epsilon = 1e-9);
         assert!(r2[1] < 0.05, "{}", r2[1]);
-        // A test target without variance gives 0, and shapes that do not agree an error.
+        // A test target without variance gives 0 (not 1 - 0/0).
         let flat = DMatrix::<f64>::from_element(10, 1, 4.0);
         let xs = DMatrix::<f64>::from_fn(10, 1, |i, _| i as f64);
         assert_eq!(
