@@ -24,22 +24,163 @@ pub struct Moments {
 /// Rows per block of the upper-triangular GEMM (see [`syrk_upper_add`]).
 const SYRK_BLOCK: usize = 128;
 
+/// Columns (samples) per slice of [`syrk_upper_add`]: matrixmultiply's depth block for f32 and
+/// f64 (its `S_KC` and `D_KC`, both 256). One product over `k` columns sums each output
+/// element's blocks of 256 columns in turn, adding each to the output; products over the
+/// slices, accumulated, therefore give the same bits as one product, while a slice (`d x 256`,
+/// 573 kB at d = 560) stays in the cache for every row block it feeds.
+/// `tests::syrk_gives_the_bits_of_one_gemm_per_block_pair` fails if matrixmultiply's block
+/// ever changes.
+const K_SLICE: usize = 256;
+
+/// The two element types [`Moments`] takes, each with matrixmultiply's GEMM for it.
+pub trait MomentElem: RealField + Copy + Into<f64> {
+    /// matrixmultiply's `c <- alpha a b + beta c` for this type (`sgemm` or `dgemm`), on
+    /// strided matrices.
+    ///
+    /// # Safety
+    /// The pointers and strides must address an `m x k` matrix `a`, a `k x n` matrix `b` and
+    /// an `m x n` matrix `c` inside live allocations; `c` must not overlap `a` or `b`.
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn gemm(
+        m: usize,
+        k: usize,
+        n: usize,
+        a: *const Self,
+        a_strides: (isize, isize),
+        b: *const Self,
+        b_strides: (isize, isize),
+        beta: Self,
+        c: *mut Self,
+        c_strides: (isize, isize),
+    );
+}
+
+impl MomentElem for f32 {
+    unsafe fn gemm(
+        m: usize,
+        k: usize,
+        n: usize,
+        a: *const f32,
+        (rsa, csa): (isize, isize),
+        b: *const f32,
+        (rsb, csb): (isize, isize),
+        beta: f32,
+        c: *mut f32,
+        (rsc, csc): (isize, isize),
+    ) {
+        // SAFETY: forwarded from the caller's contract.
+        unsafe { matrixmultiply::sgemm(m, k, n, 1.0, a, rsa, csa, b, rsb, csb, beta, c, rsc, csc) }
+    }
+}
+
+impl MomentElem for f64 {
+    unsafe fn gemm(
+        m: usize,
+        k: usize,
+        n: usize,
+        a: *const f64,
+        (rsa, csa): (isize, isize),
+        b: *const f64,
+        (rsb, csb): (isize, isize),
+        beta: f64,
+        c: *mut f64,
+        (rsc, csc): (isize, isize),
+    ) {
+        // SAFETY: forwarded from the caller's contract.
+        unsafe { matrixmultiply::dgemm(m, k, n, 1.0, a, rsa, csa, b, rsb, csb, beta, c, rsc, csc) }
+    }
+}
+
+/// Smallest dimension that nalgebra's `gemm` hands to matrixmultiply (it computes smaller
+/// products column by column, with other rounding).
+const NALGEBRA_GEMM_MIN: usize = 6;
+
 /// `out += a a^T` (upper triangle only, in f64) for the first `ncols` columns of `a`
-/// (`d x ncols`, f32 or f64). Splits the rows into blocks and multiplies only block pairs `i <= j`,
-/// saving ~40% of the flops of a full GEMM for d = 560.
-fn syrk_upper_add<T: RealField + Copy + Into<f64>>(
-    a: &DMatrix<T>,
-    ncols: usize,
-    out: &mut DMatrix<f64>,
-) {
+/// (`d x ncols`, f32 or f64). The rows are split into blocks and only block pairs `i <= j`
+/// are multiplied, saving ~40% of the flops of a full GEMM for d = 560.
+///
+/// Each row block is one product with every block at or right of it (its element's bits do
+/// not depend on how the output is cut, only on the depth blocks), `a^T` is read through its
+/// strides rather than copied, and the columns go in slices of [`K_SLICE`], each used by every
+/// row block while it is in the cache. The result has the bits of one nalgebra `gemm` per
+/// block pair over all `ncols` columns, which is what this function computed before; the
+/// shapes that nalgebra computes without matrixmultiply (a side under 6) still go that way.
+fn syrk_upper_add<T: MomentElem>(a: &DMatrix<T>, ncols: usize, out: &mut DMatrix<f64>) {
     let d = a.nrows();
     if ncols == 0 || d == 0 {
         return;
     }
-    let av = a.columns(0, ncols);
-    let at: DMatrix<T> = av.transpose(); // ncols x d
     let nb = d.div_ceil(SYRK_BLOCK);
     let bs = d.div_ceil(nb);
+    let last = d - (nb - 1) * bs;
+    if ncols < NALGEBRA_GEMM_MIN || last < NALGEBRA_GEMM_MIN {
+        return syrk_upper_add_small(a, ncols, out, nb, bs);
+    }
+    assert!(
+        ncols <= a.ncols(),
+        "syrk_upper_add: {ncols} columns of {}",
+        a.ncols()
+    );
+    let (rs, cs) = (1isize, d as isize); // column-major `a`
+    let ptr = a.as_slice().as_ptr();
+    // One f32/f64 accumulator per row block: rows i0..i0+hi, columns i0..d (column-major).
+    let mut acc: Vec<Vec<T>> = (0..nb)
+        .map(|bi| {
+            let i0 = bi * bs;
+            vec![T::zero(); bs.min(d - i0) * (d - i0)]
+        })
+        .collect();
+    for k0 in (0..ncols).step_by(K_SLICE) {
+        let kw = K_SLICE.min(ncols - k0);
+        let beta = if k0 == 0 { T::zero() } else { T::one() };
+        for (bi, t) in acc.iter_mut().enumerate() {
+            let i0 = bi * bs;
+            let hi = bs.min(d - i0);
+            let n = d - i0;
+            // SAFETY: `a` is `d x a.ncols()` column-major and k0 + kw <= ncols <= a.ncols(), so
+            // A = rows i0..i0+hi, columns k0..k0+kw and B = (rows i0..d, same columns)^T lie in
+            // it; `t` is its own `hi x n` buffer.
+            unsafe {
+                T::gemm(
+                    hi,
+                    kw,
+                    n,
+                    ptr.add(i0 + k0 * d),
+                    (rs, cs),
+                    ptr.add(i0 + k0 * d),
+                    (cs, rs),
+                    beta,
+                    t.as_mut_ptr(),
+                    (1, hi as isize),
+                );
+            }
+        }
+    }
+    for (bi, t) in acc.iter().enumerate() {
+        let i0 = bi * bs;
+        let hi = bs.min(d - i0);
+        let out_cols = out.as_mut_slice().chunks_exact_mut(d).skip(i0);
+        for (col, dst) in t.chunks_exact(hi).zip(out_cols) {
+            for (o, &v) in dst[i0..i0 + hi].iter_mut().zip(col) {
+                *o += v.into();
+            }
+        }
+    }
+}
+
+/// [`syrk_upper_add`] for the shapes nalgebra computes without matrixmultiply: one nalgebra
+/// `gemm` per block pair.
+fn syrk_upper_add_small<T: MomentElem>(
+    a: &DMatrix<T>,
+    ncols: usize,
+    out: &mut DMatrix<f64>,
+    nb: usize,
+    bs: usize,
+) {
+    let d = a.nrows();
+    let av = a.columns(0, ncols);
+    let at: DMatrix<T> = av.transpose(); // ncols x d
     let mut tmp = DMatrix::<T>::zeros(bs, bs);
     for bi in 0..nb {
         let i0 = bi * bs;
@@ -96,27 +237,29 @@ impl Moments {
     /// lists only pairs inside one sequence, so the derivative never crosses a boundary.
     /// f32 blocks use the fast f32 GEMM (the network's choice); f64 blocks give moments exact
     /// to f64 rounding.
-    pub fn add_block<T: RealField + Copy + Into<f64>>(
-        &mut self,
-        x: &DMatrix<T>,
-        cov_cols: usize,
-        pairs: &[usize],
-    ) {
+    pub fn add_block<T: MomentElem>(&mut self, x: &DMatrix<T>, cov_cols: usize, pairs: &[usize]) {
         let d = self.dim;
         assert_eq!(x.nrows(), d, "Moments::add_block: wrong sample dimension");
+        // Column slices rather than nalgebra's indexing and iterators (2-3x faster here); every
+        // element is computed as before, in the same order.
+        let xs = x.as_slice();
         if cov_cols > 0 {
             // block mean (f64) and centered copy (f32)
             let mut bmean = DVector::<f64>::zeros(d);
-            for c in 0..cov_cols {
-                for (m, &v) in bmean.iter_mut().zip(x.column(c).iter()) {
+            for col in xs.chunks_exact(d).take(cov_cols) {
+                for (m, &v) in bmean.as_mut_slice().iter_mut().zip(col) {
                     *m += v.into();
                 }
             }
             bmean /= cov_cols as f64;
             let mut xc = DMatrix::<T>::zeros(d, cov_cols);
-            for c in 0..cov_cols {
-                for r in 0..d {
-                    xc[(r, c)] = nalgebra::convert(x[(r, c)].into() - bmean[r]);
+            for (dst, col) in xc
+                .as_mut_slice()
+                .chunks_exact_mut(d)
+                .zip(xs.chunks_exact(d))
+            {
+                for ((o, &v), &m) in dst.iter_mut().zip(col).zip(bmean.as_slice()) {
+                    *o = nalgebra::convert(v.into() - m);
                 }
             }
             let mut bm2 = DMatrix::<f64>::zeros(d, d);
@@ -127,9 +270,11 @@ impl Moments {
             let n = na + nb;
             let delta = &bmean - &self.mean;
             let f = na * nb / n;
-            for c in 0..d {
+            let dl = delta.as_slice();
+            let cols = self.m2.as_mut_slice().chunks_exact_mut(d);
+            for (c, (m2c, bm2c)) in cols.zip(bm2.as_slice().chunks_exact(d)).enumerate() {
                 for r in 0..=c {
-                    self.m2[(r, c)] += bm2[(r, c)] + f * delta[r] * delta[c];
+                    m2c[r] += bm2c[r] + f * dl[r] * dl[c];
                 }
             }
             self.mean += delta * (nb / n);
@@ -137,11 +282,10 @@ impl Moments {
         }
         if !pairs.is_empty() {
             let mut dx = DMatrix::<T>::zeros(d, pairs.len());
-            for (k, &t) in pairs.iter().enumerate() {
-                let a = x.column(t);
-                let b = x.column(t + 1);
-                for r in 0..d {
-                    dx[(r, k)] = b[r] - a[r];
+            for (dst, &t) in dx.as_mut_slice().chunks_exact_mut(d).zip(pairs) {
+                let (a, b) = (&xs[t * d..(t + 1) * d], &xs[(t + 1) * d..(t + 2) * d]);
+                for ((o, &va), &vb) in dst.iter_mut().zip(a).zip(b) {
+                    *o = vb - va;
                 }
             }
             syrk_upper_add(&dx, pairs.len(), &mut self.sdd);
@@ -376,6 +520,48 @@ mod tests {
                     assert_abs_diff_eq!(out[(r, c)], full[(r, c)], epsilon = 1e-3);
                 }
             }
+        }
+    }
+
+    #[test]
+    fn syrk_gives_the_bits_of_one_gemm_per_block_pair() {
+        // The reference is what syrk_upper_add computed before it sliced the columns: one
+        // nalgebra gemm per block pair over all of them. Shapes: one block (6, 64), blocks cut
+        // short (130, 301) and the network's 560; column counts around the slice of 256 and
+        // past several, with extra columns beyond `ncols` that must not count. Values are not
+        // integers, so that any other order of the sums rounds differently.
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for (d, ncols) in [
+            (6, 6),
+            (64, 300),
+            (130, 257),
+            (301, 511),
+            (560, 1024),
+            (560, 1100),
+        ] {
+            let x = DMatrix::<f32>::from_fn(d, ncols + 3, |_, _| rng.random_range(-1.5..2.5));
+            let nb = d.div_ceil(SYRK_BLOCK);
+            let bs = d.div_ceil(nb);
+            let mut want = DMatrix::<f64>::from_element(d, d, 0.25);
+            syrk_upper_add_small(&x, ncols, &mut want, nb, bs);
+            let mut got = DMatrix::<f64>::from_element(d, d, 0.25);
+            syrk_upper_add(&x, ncols, &mut got);
+            for c in 0..d {
+                for r in 0..=c {
+                    assert_eq!(
+                        got[(r, c)].to_bits(),
+                        want[(r, c)].to_bits(),
+                        "f32, d {d}, {ncols} columns, ({r}, {c})"
+                    );
+                }
+            }
+            let x64 = x.map(|v| f64::from(v) * 1.000_000_1);
+            let mut want = DMatrix::<f64>::zeros(d, d);
+            syrk_upper_add_small(&x64, ncols, &mut want, nb, bs);
+            let mut got = DMatrix::<f64>::zeros(d, d);
+            syrk_upper_add(&x64, ncols, &mut got);
+            assert_eq!(got, want, "f64, d {d}, {ncols} columns");
         }
     }
 
