@@ -33,8 +33,16 @@ const SYRK_BLOCK: usize = 128;
 /// ever changes.
 const K_SLICE: usize = 256;
 
-/// The two element types [`Moments`] takes, each with matrixmultiply's GEMM for it.
-pub trait MomentElem: RealField + Copy + Into<f64> {
+mod sealed {
+    /// Only this module's types may be [`super::MomentElem`]s.
+    pub trait Sealed {}
+    impl Sealed for f32 {}
+    impl Sealed for f64 {}
+}
+
+/// The two element types [`Moments`] takes (f32 and f64; sealed), each with matrixmultiply's
+/// GEMM for it.
+pub trait MomentElem: sealed::Sealed + RealField + Copy + Into<f64> {
     /// matrixmultiply's `c <- alpha a b + beta c` for this type (`sgemm` or `dgemm`), on
     /// strided matrices.
     ///
@@ -124,20 +132,27 @@ fn syrk_upper_add<T: MomentElem>(a: &DMatrix<T>, ncols: usize, out: &mut DMatrix
     );
     let (rs, cs) = (1isize, d as isize); // column-major `a`
     let ptr = a.as_slice().as_ptr();
+    // Row block `bi`: its first row i0, its rows hi and the columns n = d - i0 at or right of it.
+    let block = |bi: usize| {
+        let i0 = bi * bs;
+        (i0, bs.min(d - i0), d - i0)
+    };
     // One f32/f64 accumulator per row block: rows i0..i0+hi, columns i0..d (column-major).
     let mut acc: Vec<Vec<T>> = (0..nb)
         .map(|bi| {
-            let i0 = bi * bs;
-            vec![T::zero(); bs.min(d - i0) * (d - i0)]
+            let (_, hi, n) = block(bi);
+            vec![T::zero(); hi * n]
         })
         .collect();
     for k0 in (0..ncols).step_by(K_SLICE) {
         let kw = K_SLICE.min(ncols - k0);
         let beta = if k0 == 0 { T::zero() } else { T::one() };
         for (bi, t) in acc.iter_mut().enumerate() {
-            let i0 = bi * bs;
-            let hi = bs.min(d - i0);
-            let n = d - i0;
+            let (i0, hi, n) = block(bi);
+            debug_assert!(
+                i0 + hi <= d && i0 + n == d,
+                "row block {bi} leaves the matrix"
+            );
             // SAFETY: `a` is `d x a.ncols()` column-major and k0 + kw <= ncols <= a.ncols(), so
             // A = rows i0..i0+hi, columns k0..k0+kw and B = (rows i0..d, same columns)^T lie in
             // it; `t` is its own `hi x n` buffer.
@@ -158,8 +173,7 @@ fn syrk_upper_add<T: MomentElem>(a: &DMatrix<T>, ncols: usize, out: &mut DMatrix
         }
     }
     for (bi, t) in acc.iter().enumerate() {
-        let i0 = bi * bs;
-        let hi = bs.min(d - i0);
+        let (i0, hi, _) = block(bi);
         let out_cols = out.as_mut_slice().chunks_exact_mut(d).skip(i0);
         for (col, dst) in t.chunks_exact(hi).zip(out_cols) {
             for (o, &v) in dst[i0..i0 + hi].iter_mut().zip(col) {
@@ -240,9 +254,16 @@ impl Moments {
     pub fn add_block<T: MomentElem>(&mut self, x: &DMatrix<T>, cov_cols: usize, pairs: &[usize]) {
         let d = self.dim;
         assert_eq!(x.nrows(), d, "Moments::add_block: wrong sample dimension");
-        // Column slices rather than nalgebra's indexing and iterators (2-3x faster here); every
-        // element is computed as before, in the same order.
+        // Column slices rather than nalgebra's indexing and iterators (these loops took 17% of
+        // train-sfa's time that way, 9% now); every element is computed as before, in the same
+        // order.
         let xs = x.as_slice();
+        if d == 0 {
+            // nothing to accumulate but the counts (and no columns to slice)
+            self.n += cov_cols as u64;
+            self.n_diff += pairs.len() as u64;
+            return;
+        }
         if cov_cols > 0 {
             // block mean (f64) and centered copy (f32)
             let mut bmean = DVector::<f64>::zeros(d);
@@ -526,13 +547,17 @@ mod tests {
     #[test]
     fn syrk_gives_the_bits_of_one_gemm_per_block_pair() {
         // The reference is what syrk_upper_add computed before it sliced the columns: one
-        // nalgebra gemm per block pair over all of them. Shapes: one block (6, 64), blocks cut
+        // nalgebra gemm per block pair over all of them. Shapes: fewer than 6 rows or columns
+        // (nalgebra's column-by-column path, which must stay so), one block (6, 64), blocks cut
         // short (130, 301) and the network's 560; column counts around the slice of 256 and
         // past several, with extra columns beyond `ncols` that must not count. Values are not
         // integers, so that any other order of the sums rounds differently.
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         for (d, ncols) in [
+            (3, 40),
+            (5, 300),
+            (64, 5),
             (6, 6),
             (64, 300),
             (130, 257),
@@ -563,6 +588,16 @@ mod tests {
             syrk_upper_add(&x64, ncols, &mut got);
             assert_eq!(got, want, "f64, d {d}, {ncols} columns");
         }
+    }
+
+    #[test]
+    fn an_accumulator_of_no_dimensions_counts_its_samples_and_pairs() {
+        let mut m = Moments::new(0);
+        m.add_block(&DMatrix::<f32>::zeros(0, 5), 5, &[0, 1, 3]);
+        m.add_block(&DMatrix::<f64>::zeros(0, 2), 2, &[0]);
+        assert_eq!((m.count(), m.diff_count()), (7, 4));
+        let (mean, c, s) = m.finish();
+        assert_eq!((mean.len(), c.len(), s.len()), (0, 0, 0));
     }
 
     #[test]
