@@ -43,8 +43,8 @@ mod sealed {
 /// The two element types [`Moments`] takes (f32 and f64; sealed), each with matrixmultiply's
 /// GEMM for it.
 pub trait MomentElem: sealed::Sealed + RealField + Copy + Into<f64> {
-    /// matrixmultiply's `c <- alpha a b + beta c` for this type (`sgemm` or `dgemm`), on
-    /// strided matrices.
+    /// matrixmultiply's `c <- a b + beta c` for this type (`sgemm` or `dgemm` with alpha = 1),
+    /// on strided matrices.
     ///
     /// # Safety
     /// The pointers and strides must address an `m x k` matrix `a`, a `k x n` matrix `b` and
@@ -64,41 +64,31 @@ pub trait MomentElem: sealed::Sealed + RealField + Copy + Into<f64> {
     );
 }
 
-impl MomentElem for f32 {
-    unsafe fn gemm(
-        m: usize,
-        k: usize,
-        n: usize,
-        a: *const f32,
-        (rsa, csa): (isize, isize),
-        b: *const f32,
-        (rsb, csb): (isize, isize),
-        beta: f32,
-        c: *mut f32,
-        (rsc, csc): (isize, isize),
-    ) {
-        // SAFETY: forwarded from the caller's contract.
-        unsafe { matrixmultiply::sgemm(m, k, n, 1.0, a, rsa, csa, b, rsb, csb, beta, c, rsc, csc) }
-    }
+/// `MomentElem` for `$t` through matrixmultiply's `$gemm` (alpha = 1).
+macro_rules! moment_elem {
+    ($t:ty, $gemm:path) => {
+        impl MomentElem for $t {
+            unsafe fn gemm(
+                m: usize,
+                k: usize,
+                n: usize,
+                a: *const $t,
+                (rsa, csa): (isize, isize),
+                b: *const $t,
+                (rsb, csb): (isize, isize),
+                beta: $t,
+                c: *mut $t,
+                (rsc, csc): (isize, isize),
+            ) {
+                // SAFETY: forwarded from the caller's contract.
+                unsafe { $gemm(m, k, n, 1.0, a, rsa, csa, b, rsb, csb, beta, c, rsc, csc) }
+            }
+        }
+    };
 }
 
-impl MomentElem for f64 {
-    unsafe fn gemm(
-        m: usize,
-        k: usize,
-        n: usize,
-        a: *const f64,
-        (rsa, csa): (isize, isize),
-        b: *const f64,
-        (rsb, csb): (isize, isize),
-        beta: f64,
-        c: *mut f64,
-        (rsc, csc): (isize, isize),
-    ) {
-        // SAFETY: forwarded from the caller's contract.
-        unsafe { matrixmultiply::dgemm(m, k, n, 1.0, a, rsa, csa, b, rsb, csb, beta, c, rsc, csc) }
-    }
-}
+moment_elem!(f32, matrixmultiply::sgemm);
+moment_elem!(f64, matrixmultiply::dgemm);
 
 /// Smallest dimension that nalgebra's `gemm` hands to matrixmultiply (it computes smaller
 /// products column by column, with other rounding).
