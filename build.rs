@@ -18,10 +18,15 @@ fn main() {
         .unwrap_or(false);
     let rev = if dirty { format!("{rev}-dirty") } else { rev };
     println!("cargo:rustc-env=SFA_ICAC_GIT_REV={rev}");
+    // A commit or checkout moves these; an edit of a compiled file makes the tree dirty without
+    // touching git's files, so the sources are watched too (without them, a binary built from
+    // an edited tree recorded the clean revision: seen 2026-12-21).
     for p in [".git/HEAD", ".git/index", ".git/refs/heads"] {
         if std::path::Path::new(p).exists() {
             println!("cargo:rerun-if-changed={p}");
         }
     }
-    println!("cargo:rerun-if-changed=build.rs");
+    for p in ["src", "Cargo.toml", "Cargo.lock", "build.rs"] {
+        println!("cargo:rerun-if-changed={p}");
+    }
 }
