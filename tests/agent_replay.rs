@@ -12,7 +12,7 @@ fn push(buf: &mut ReplayBuffer, i: usize) {
         action: &[-v],
         reward: v,
         next_obs: &[v + 1.0, v + 1.5],
-        terminal: i % 3 == 0,
+        terminal: i.is_multiple_of(3),
     })
     .unwrap();
 }
@@ -65,7 +65,11 @@ fn sampling_draws_only_stored_transitions() {
         assert_eq!(mb.actions[b], -r);
         assert_eq!(
             mb.terminals[b],
-            if (r as usize) % 3 == 0 { 1.0 } else { 0.0 }
+            if (r as usize).is_multiple_of(3) {
+                1.0
+            } else {
+                0.0
+            }
         );
         distinct.insert(r as usize);
     }

@@ -31,7 +31,7 @@ const SYRK_BLOCK: usize = 128;
 /// 573 kB at d = 560) stays in the cache for every row block it feeds.
 /// `tests::syrk_gives_the_bits_of_one_gemm_per_block_pair` fails if matrixmultiply's block
 /// ever changes.
-const K_SLICE: usize = 256;
+pub(crate) const K_SLICE: usize = 256;
 
 mod sealed {
     /// Only this module's types may be [`super::MomentElem`]s.

@@ -7,6 +7,7 @@
 //! - [`config`]: [`SfaConfig`] / [`LayerConfig`] and validation,
 //! - [`linear`]: linear SFA (Eqs. 1-4) with streaming moments,
 //! - [`expand`]: quadratic expansion,
+//! - [`gemm`]: the forward pass's `W x + b`, with nalgebra's bits and without its copies,
 //! - [`node`]: one SFA node,
 //! - [`network`]: training ([`train`]) and the forward pass ([`SfaForward`], with an [`SfaMemo`]
 //!   per stream of frames that recalls the positions whose input did not change),
@@ -18,6 +19,7 @@ use std::path::PathBuf;
 
 pub mod config;
 pub mod expand;
+pub mod gemm;
 pub mod linear;
 pub mod metrics;
 pub mod model_file;

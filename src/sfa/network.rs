@@ -400,7 +400,7 @@ impl SfaForward {
         let fl = net.cfg.input_width * net.cfg.input_height;
         let od = net.output_dim();
         assert!(
-            !frames.is_empty() && frames.len() % fl == 0,
+            !frames.is_empty() && frames.len().is_multiple_of(fl),
             "frame buffer of {} bytes is not a whole number of {}x{} frames",
             frames.len(),
             net.cfg.input_width,
@@ -537,7 +537,7 @@ impl SfaNetwork {
     pub fn forward_batch(&self, frames: &[u8], out: &mut [f32]) -> Result<(), SfaError> {
         let fl = self.cfg.input_width * self.cfg.input_height;
         let od = self.output_dim();
-        if frames.len() % fl != 0 {
+        if !frames.len().is_multiple_of(fl) {
             return Err(SfaError::Frames(format!(
                 "frame buffer of {} bytes is not a whole number of {}x{} = {fl}-byte frames",
                 frames.len(),

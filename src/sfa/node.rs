@@ -19,7 +19,11 @@ pub struct SfaNode {
 
 /// Computes `y[:, 0..n] = l.w * x[:, 0..n] + l.b` without allocating (beyond the GEMM backend's
 /// packing buffer).
+/// [`crate::sfa::gemm::linear`] computes it where it can, with the same bits.
 pub fn apply_linear(l: &LinearSfa, x: &DMatrix<f32>, n: usize, y: &mut DMatrix<f32>) {
+    if crate::sfa::gemm::linear(&l.w, &l.b, x, n, y) {
+        return;
+    }
     let mut yv = y.columns_mut(0, n);
     yv.gemm(1.0, &l.w, &x.columns(0, n), 0.0);
     for mut c in yv.column_iter_mut() {

@@ -383,7 +383,9 @@ impl<'a> Run<'a> {
                     let t0 = Instant::now();
                     self.goal = self.goal_input.apply(self.env.reset()?);
                     self.costs.physics += t0.elapsed();
-                    self.log_frames = self.episode % cfg.agent.log_frames_every as u64 == 0;
+                    self.log_frames = self
+                        .episode
+                        .is_multiple_of(cfg.agent.log_frames_every as u64);
                     self.ep = Episode {
                         oracle_steps: self.env.oracle_steps(),
                         ..Episode::default()
@@ -559,7 +561,9 @@ impl<'a> Run<'a> {
         self.episode += 1;
         self.phase = Phase::Start;
         let done = self.episode;
-        if done < cfg.agent.episodes as u64 && done % cfg.agent.checkpoint_every as u64 == 0 {
+        if done < cfg.agent.episodes as u64
+            && done.is_multiple_of(cfg.agent.checkpoint_every as u64)
+        {
             let wall = self.wall();
             let writer = self.writer.as_mut().expect("a running run has its log");
             self.checkpointer
