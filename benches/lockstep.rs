@@ -16,7 +16,7 @@ use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use sfa_icac::agent::{build_agent, Agent, AgentKind, Observation, Transition};
 use sfa_icac::config::Config;
 use sfa_icac::env::ReachEnv;
-use sfa_icac::pipeline::train_agent::{Group, RunSpec, TickCosts, TrainAgentOptions};
+use sfa_icac::pipeline::train_agent::{Group, RunSpec, TrainAgentOptions};
 use sfa_icac::render::{arm::arm_boxes, Renderer};
 use sfa_icac::sfa::{SfaForward, SfaNetwork};
 use sfa_icac::task::RewardKind;
@@ -118,36 +118,9 @@ fn lockstep(c: &mut Criterion) {
         g.bench_function(format!("lock-step group, K = {k} icac runs"), |b| {
             b.iter(|| group.tick(&stop).expect("tick"))
         });
-        print_costs(k, &before, &group.costs());
+        println!("K = {k}: {}", group.costs().since(&before).per_step());
     }
     g.finish();
-}
-
-/// Per step, where the measured ticks' time went: each phase's wall time, and each part's
-/// time summed over the runs (they go in parallel), from the group's own clocks.
-fn print_costs(k: usize, a: &TickCosts, b: &TickCosts) {
-    let steps = (b.steps - a.steps).max(1) as f64;
-    let us = |x: std::time::Duration, y: std::time::Duration| (x - y).as_secs_f64() * 1e6 / steps;
-    let wall = us(
-        b.begin + b.render + b.features + b.end,
-        a.begin + a.render + a.features + a.end,
-    );
-    println!(
-        "K = {k}: per step {wall:.1} us wall ({:.0} steps/s): runs' first half {:.1} (act {:.1} + physics {:.1} per run-step), render {:.1}, SFA {:.1} ({:.0}% of node positions recalled), runs' second half {:.1} (learn {:.1} + log {:.1} per run-step)",
-        1e6 / wall,
-        us(b.begin, a.begin),
-        us(b.act, a.act),
-        us(b.physics, a.physics),
-        us(b.render, a.render),
-        us(b.features, a.features),
-        {
-            let r = (b.sfa_recalled - a.sfa_recalled) as f64;
-            100.0 * r / (r + (b.sfa_computed - a.sfa_computed) as f64).max(1.0)
-        },
-        us(b.end, a.end),
-        us(b.learn, a.learn),
-        us(b.log, a.log),
-    );
 }
 
 criterion_group!(benches, lockstep);

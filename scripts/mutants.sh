@@ -40,7 +40,7 @@ groups=(
   "agent|src/agent/icac.rs src/agent/itm.rs src/agent/cacla.rs src/agent/replay.rs src/agent/random.rs src/agent/mod.rs src/agent/checkpoint.rs|--lib --test agent_icac --test agent_itm --test agent_cacla --test agent_replay --test agent_kind --test agent_checkpoint --test agent_nan --test agent_alloc"
   "mlp|src/agent/mlp.rs|--lib --test agent_mlp --test agent_itm --test agent_nan --test agent_cacla --test agent_icac --test agent_checkpoint --test agent_alloc"
   "env|src/env.rs src/task.rs|--lib --test env_frames --test sim_arm --test task_calibration"
-  "sfa|src/sfa/linear.rs src/sfa/expand.rs src/sfa/node.rs src/sfa/network.rs src/sfa/metrics.rs src/sfa/config.rs src/sfa/model_file.rs|--lib --test sfa_linear --test sfa_network --test sfa_model_file --test sfa_forward_alloc"
+  "sfa|src/sfa/linear.rs src/sfa/gemm.rs src/sfa/expand.rs src/sfa/node.rs src/sfa/network.rs src/sfa/metrics.rs src/sfa/config.rs src/sfa/model_file.rs|--lib --test sfa_linear --test sfa_network --test sfa_model_file --test sfa_forward_alloc"
   "observe|src/pipeline/observe.rs|--lib --test lockstep"
   "store|src/store/mod.rs src/store/container.rs src/provenance.rs src/log/mod.rs src/log/recover.rs|--lib --test sfa_model_file --test agent_checkpoint --test eval_pipeline --test collect --test bad_inputs"
   "freshness|src/pipeline/reproduce/freshness.rs|--lib --test reproduce"

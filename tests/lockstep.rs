@@ -112,12 +112,19 @@ fn a_group_of_mixed_runs_writes_what_each_run_writes_alone() {
         &indicatif::ProgressBar::hidden(),
     )
     .unwrap();
+    let (outcomes, costs) = (outcomes.outcomes, outcomes.costs);
     let mut lengths = Vec::new();
+    let mut test_steps = 0.0;
     for (r, o) in group.iter().zip(outcomes) {
         let s = o.unwrap_or_else(|e| panic!("{}: {e:#}", r.name()));
         assert!(s.complete && s.episodes == r.cfg.agent.episodes, "{s:?}");
         lengths.push(s.steps);
+        test_steps += s.greedy_episodes as f64 * s.greedy_mean_steps;
     }
+    // The group's clocks count every training step and every test-episode step.
+    assert_eq!(costs.steps, lengths.iter().sum::<u64>());
+    assert!(test_steps > 0.0);
+    assert_eq!(costs.test_steps, test_steps.round() as u64);
     // The runs did not all take the same number of steps (so they ended at different ticks).
     lengths.sort();
     lengths.dedup();

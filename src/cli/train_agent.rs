@@ -105,8 +105,9 @@ pub fn run(args: TrainAgentArgs) -> anyhow::Result<ExitCode> {
     };
     let pb = progress_bar(0, &what);
     let t0 = std::time::Instant::now();
-    let outcomes = train_agents(&runs, interrupted(), &pb)?;
+    let trained = train_agents(&runs, interrupted(), &pb)?;
     pb.finish_and_clear();
+    let (outcomes, costs) = (trained.outcomes, trained.costs);
     let (mut failed, mut interrupted_runs, mut steps) = (Vec::new(), 0, 0);
     for (r, o) in runs.iter().zip(outcomes) {
         match o {
@@ -120,13 +121,17 @@ pub fn run(args: TrainAgentArgs) -> anyhow::Result<ExitCode> {
     }
     if runs.len() > 1 {
         let secs = t0.elapsed().as_secs_f64();
+        let all = costs.steps + costs.test_steps;
         println!(
-            "train-agent: {} runs in lock-step, {steps} steps in {secs:.1} s ({:.0} steps/s in all) -> {}",
+            "train-agent: {} runs in lock-step, {steps} training and {} test steps in {secs:.1} s ({:.0} steps/s in all) -> {}",
             runs.len(),
-            steps as f64 / secs.max(1e-9),
+            costs.test_steps,
+            all as f64 / secs.max(1e-9),
             args.out_dir.display()
         );
     }
+    // Where the time went, from the group's own clocks (docs/PERFORMANCE.md's real-loop table).
+    println!("train-agent: {}", costs.per_step());
     match &failed[..] {
         [] => {}
         [(_, e)] if runs.len() == 1 => bail!("{}", super::error_report(e)),

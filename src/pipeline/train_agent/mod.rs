@@ -161,18 +161,26 @@ pub fn train_agent(
         cfg: cfg.clone(),
         opts: opts.clone(),
     }];
-    let mut outcomes = train_agents(&spec, interrupt, progress)?;
-    outcomes.pop().expect("one outcome per run")
+    let mut trained = train_agents(&spec, interrupt, progress)?;
+    trained.outcomes.pop().expect("one outcome per run")
+}
+
+/// What [`train_agents`] gives back.
+pub struct Trained {
+    /// Each run's outcome, in the order of the runs.
+    pub outcomes: Vec<anyhow::Result<TrainAgentSummary>>,
+    /// Where the group's time went.
+    pub costs: TickCosts,
 }
 
 /// Runs (or resumes) `runs` in lock-step ([`Group`]) until every run has finished, and gives
-/// each run's outcome in order. `interrupt` is polled at every episode start: each run then
+/// each run's outcome in order, with the group's costs. `interrupt` is polled at every episode start: each run then
 /// stops at the end of its current episode, checkpoints, and closes its log marked incomplete.
 pub fn train_agents(
     runs: &[RunSpec],
     interrupt: &AtomicBool,
     progress: &indicatif::ProgressBar,
-) -> anyhow::Result<Vec<anyhow::Result<TrainAgentSummary>>> {
+) -> anyhow::Result<Trained> {
     let mut group = Group::new(runs)?;
     progress.set_length(runs.iter().map(|r| r.cfg.agent.episodes as u64).sum());
     let t0 = Instant::now();
@@ -197,7 +205,11 @@ pub fn train_agents(
         }
     }
     progress.set_position(group.episodes_done());
-    Ok(group.finish())
+    let costs = group.costs();
+    Ok(Trained {
+        outcomes: group.finish(),
+        costs,
+    })
 }
 
 /// Runs in lock-step: one environment step of every unfinished run per [`Group::tick`].
@@ -214,9 +226,11 @@ pub struct Group<'a> {
 pub struct TickCosts {
     /// Ticks taken.
     pub ticks: u64,
-    /// Training steps taken (the per-step figures divide by it; a test episode's steps are in
-    /// the wall times but not counted, so measure on training ticks).
+    /// Training steps taken.
     pub steps: u64,
+    /// Test-episode steps taken (greedy: act, physics, render and SFA, no learning). The
+    /// per-step figures of [`TickCosts::per_step`] divide by both kinds.
+    pub test_steps: u64,
     /// Wall time of the runs' first halves (act, physics), all runs together.
     pub begin: Duration,
     /// Wall time of the batched render.
@@ -238,6 +252,52 @@ pub struct TickCosts {
     pub sfa_recalled: u64,
     /// SFA node positions computed.
     pub sfa_computed: u64,
+}
+
+impl TickCosts {
+    /// The costs added since `earlier`, an earlier reading of the same group.
+    pub fn since(&self, earlier: &TickCosts) -> TickCosts {
+        TickCosts {
+            ticks: self.ticks - earlier.ticks,
+            steps: self.steps - earlier.steps,
+            test_steps: self.test_steps - earlier.test_steps,
+            begin: self.begin - earlier.begin,
+            render: self.render - earlier.render,
+            features: self.features - earlier.features,
+            end: self.end - earlier.end,
+            act: self.act - earlier.act,
+            physics: self.physics - earlier.physics,
+            learn: self.learn - earlier.learn,
+            log: self.log - earlier.log,
+            sfa_recalled: self.sfa_recalled - earlier.sfa_recalled,
+            sfa_computed: self.sfa_computed - earlier.sfa_computed,
+        }
+    }
+
+    /// Where an environment step's time went, in microseconds per step (training and test
+    /// steps together): each phase's wall time, and inside the runs' halves (which go in
+    /// parallel over the runs) each part's time summed over the runs.
+    pub fn per_step(&self) -> String {
+        let steps = (self.steps + self.test_steps).max(1) as f64;
+        let us = |d: Duration| d.as_secs_f64() * 1e6 / steps;
+        let wall = us(self.begin + self.render + self.features + self.end);
+        let positions = (self.sfa_recalled + self.sfa_computed).max(1) as f64;
+        format!(
+            "per step {wall:.1} us wall ({:.0} steps/s; {} training and {} test steps): runs' first half {:.1} (act {:.1} + physics {:.1} per run-step), render {:.1}, SFA {:.1} ({:.0}% of node positions recalled), runs' second half {:.1} (learn {:.1} + log {:.1} per run-step)",
+            1e6 / wall.max(1e-9),
+            self.steps,
+            self.test_steps,
+            us(self.begin),
+            us(self.act),
+            us(self.physics),
+            us(self.render),
+            us(self.features),
+            100.0 * self.sfa_recalled as f64 / positions,
+            us(self.end),
+            us(self.learn),
+            us(self.log),
+        )
+    }
 }
 
 impl<'a> Group<'a> {
@@ -285,6 +345,7 @@ impl<'a> Group<'a> {
             return Ok(false);
         }
         let (steps, t0) = (self.steps(), Instant::now());
+        let test_steps: u64 = self.runs.iter().map(|r| r.test_steps).sum();
         // Every run starts an episode or acts and steps its arm ...
         each_run(&mut self.runs, &mut self.needs, |_, r, n| {
             *n = r.begin(interrupt)
@@ -306,6 +367,7 @@ impl<'a> Group<'a> {
         c.features += (t2 - t1).saturating_sub(rendered);
         c.end += t2.elapsed();
         c.steps += self.runs.iter().map(|r| r.steps).sum::<u64>() - steps;
+        c.test_steps += self.runs.iter().map(|r| r.test_steps).sum::<u64>() - test_steps;
         Ok(true)
     }
 

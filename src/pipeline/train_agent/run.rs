@@ -156,6 +156,8 @@ pub(super) struct Run<'a> {
     history: History,
     /// Training steps taken in this process (test episodes' steps not counted).
     pub(super) steps: u64,
+    /// Test-episode steps taken in this process.
+    pub(super) test_steps: u64,
     /// Wall time of the run before this process (a resumed run), and this process's start.
     wall_offset: f64,
     /// The episode a resumed run continued from (`None`: it started in this process).
@@ -283,6 +285,7 @@ impl<'a> Run<'a> {
             log_frames: false,
             history: History::default(),
             steps: 0,
+            test_steps: 0,
             wall_offset: 0.0,
             resumed_at: None,
             t0: std::time::Instant::now(),
@@ -467,6 +470,7 @@ impl<'a> Run<'a> {
             (Phase::Test(k), Pending::Step(s)) => {
                 self.fill(false, features);
                 self.ep.steps += 1;
+                self.test_steps += 1;
                 self.ep.extrinsic_return += f64::from(s.reward);
                 self.ep.reached = s.reached;
                 self.ep.final_distance = s.distance;
