@@ -308,11 +308,29 @@ mod tests {
     }
 
     #[test]
-    #[should_panic(expected = "linear: 8x8 weights")]
-    fn an_input_of_other_rows_is_refused() {
+    fn each_mismatched_shape_is_refused() {
+        // (input rows, input columns, output rows, output columns, biases, columns asked):
+        // each case breaks one condition and keeps the others.
+        let cases = [
+            (7, 8, 8, 8, 8, 8),
+            (8, 8, 7, 8, 8, 8),
+            (8, 8, 8, 8, 7, 8),
+            (8, 7, 8, 8, 8, 8),
+            (8, 8, 8, 7, 8, 8),
+        ];
         let w = DMatrix::from_element(8, 8, 1.0f32);
-        let x = DMatrix::from_element(7, 8, 2.0f32);
-        let mut y = DMatrix::zeros(8, 8);
-        linear(&w, &DVector::zeros(8), &x, 8, &mut y);
+        for (xr, xc, yr, yc, nb, n) in cases {
+            let x = DMatrix::from_element(xr, xc, 2.0f32);
+            let b = DVector::zeros(nb);
+            let mut y = DMatrix::zeros(yr, yc);
+            let refused = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                linear(&w, &b, &x, n, &mut y)
+            }));
+            let message = refused.expect_err("a mismatched shape must panic");
+            let text = message
+                .downcast_ref::<String>()
+                .expect("a formatted message");
+            assert!(text.starts_with("linear: 8x8 weights"), "{text}");
+        }
     }
 }
