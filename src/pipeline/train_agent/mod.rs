@@ -499,3 +499,49 @@ fn shared_observer(runs: &[RunSpec], checked: &mut [Checked]) -> anyhow::Result<
     }
     Ok(observer)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::TickCosts;
+    use std::time::Duration;
+
+    #[test]
+    fn per_step_costs_divide_what_was_added_by_training_and_test_steps() {
+        let ms = Duration::from_millis;
+        let costs =
+            |t: u64, s: u64, ts: u64, d: [u64; 8], recalled: u64, computed: u64| TickCosts {
+                ticks: t,
+                steps: s,
+                test_steps: ts,
+                begin: ms(d[0]),
+                render: ms(d[1]),
+                features: ms(d[2]),
+                end: ms(d[3]),
+                act: ms(d[4]),
+                physics: ms(d[5]),
+                learn: ms(d[6]),
+                log: ms(d[7]),
+                sfa_recalled: recalled,
+                sfa_computed: computed,
+            };
+        let earlier = costs(1, 1, 0, [1; 8], 10, 10);
+        let later = costs(5, 3, 2, [5, 3, 9, 13, 2, 5, 9, 3], 40, 20);
+        let d = later.since(&earlier);
+        assert_eq!((d.ticks, d.steps, d.test_steps), (4, 2, 2));
+        assert_eq!((d.sfa_recalled, d.sfa_computed), (30, 10));
+        assert_eq!(
+            (d.begin, d.end, d.physics, d.log),
+            (ms(4), ms(12), ms(4), ms(2))
+        );
+        // 4 steps: begin 4 ms -> 1,000 us, render 2 -> 500, SFA 8 -> 2,000, end 12 -> 3,000.
+        let line = d.per_step();
+        for part in [
+            "per step 6500.0 us wall (154 steps/s; 2 training and 2 test steps)",
+            "runs' first half 1000.0 (act 250.0 + physics 1000.0 per run-step)",
+            "render 500.0, SFA 2000.0 (75% of node positions recalled)",
+            "runs' second half 3000.0 (learn 2000.0 + log 500.0 per run-step)",
+        ] {
+            assert!(line.contains(part), "{part:?} not in {line:?}");
+        }
+    }
+}
