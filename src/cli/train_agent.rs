@@ -108,11 +108,10 @@ pub fn run(args: TrainAgentArgs) -> anyhow::Result<ExitCode> {
     let trained = train_agents(&runs, interrupted(), &pb)?;
     pb.finish_and_clear();
     let (outcomes, costs) = (trained.outcomes, trained.costs);
-    let (mut failed, mut interrupted_runs, mut steps) = (Vec::new(), 0, 0);
+    let (mut failed, mut interrupted_runs) = (Vec::new(), 0);
     for (r, o) in runs.iter().zip(outcomes) {
         match o {
             Ok(s) => {
-                steps += s.steps;
                 interrupted_runs += usize::from(!s.complete);
                 println!("{}", summary_line(r, &s));
             }
@@ -123,8 +122,9 @@ pub fn run(args: TrainAgentArgs) -> anyhow::Result<ExitCode> {
         let secs = t0.elapsed().as_secs_f64();
         let all = costs.steps + costs.test_steps;
         println!(
-            "train-agent: {} runs in lock-step, {steps} training and {} test steps in {secs:.1} s ({:.0} steps/s in all) -> {}",
+            "train-agent: {} runs in lock-step, {} training and {} test steps in {secs:.1} s ({:.0} steps/s in all) -> {}",
             runs.len(),
+            costs.steps,
             costs.test_steps,
             all as f64 / secs.max(1e-9),
             args.out_dir.display()

@@ -174,8 +174,9 @@ pub struct Trained {
 }
 
 /// Runs (or resumes) `runs` in lock-step ([`Group`]) until every run has finished, and gives
-/// each run's outcome in order, with the group's costs. `interrupt` is polled at every episode start: each run then
-/// stops at the end of its current episode, checkpoints, and closes its log marked incomplete.
+/// each run's outcome in order, with the group's costs. `interrupt` is polled at every episode
+/// start: each run then stops at the end of its current episode, checkpoints, and closes its
+/// log marked incomplete.
 pub fn train_agents(
     runs: &[RunSpec],
     interrupt: &AtomicBool,
@@ -226,9 +227,9 @@ pub struct Group<'a> {
 pub struct TickCosts {
     /// Ticks taken.
     pub ticks: u64,
-    /// Training steps taken.
+    /// Training steps the runs took in this process.
     pub steps: u64,
-    /// Test-episode steps taken (greedy: act, physics, render and SFA, no learning). The
+    /// Test-episode steps they took (greedy: act, physics, render and SFA, no learning). The
     /// per-step figures of [`TickCosts::per_step`] divide by both kinds.
     pub test_steps: u64,
     /// Wall time of the runs' first halves (act, physics), all runs together.
@@ -344,8 +345,7 @@ impl<'a> Group<'a> {
         if self.runs.iter().all(Run::is_finished) {
             return Ok(false);
         }
-        let (steps, t0) = (self.steps(), Instant::now());
-        let test_steps: u64 = self.runs.iter().map(|r| r.test_steps).sum();
+        let t0 = Instant::now();
         // Every run starts an episode or acts and steps its arm ...
         each_run(&mut self.runs, &mut self.needs, |_, r, n| {
             *n = r.begin(interrupt)
@@ -366,8 +366,6 @@ impl<'a> Group<'a> {
         c.render += rendered;
         c.features += (t2 - t1).saturating_sub(rendered);
         c.end += t2.elapsed();
-        c.steps += self.runs.iter().map(|r| r.steps).sum::<u64>() - steps;
-        c.test_steps += self.runs.iter().map(|r| r.test_steps).sum::<u64>() - test_steps;
         Ok(true)
     }
 
@@ -380,6 +378,8 @@ impl<'a> Group<'a> {
             c.physics += r.costs.physics;
             c.learn += r.costs.learn;
             c.log += r.costs.log;
+            c.steps += r.steps;
+            c.test_steps += r.test_steps;
         }
         c
     }
