@@ -22,8 +22,10 @@
 use nalgebra::{DMatrix, DVector};
 
 /// nalgebra's `gemm` calls matrixmultiply only when every dimension exceeds this
-/// (`SMALL_DIM` in nalgebra 0.35's `blas_uninit.rs`).
-const NALGEBRA_SMALL_DIM: usize = 5;
+/// (`SMALL_DIM` in nalgebra 0.35's `blas_uninit.rs`), and otherwise computes column by column
+/// (`gemv`, no FMA, other rounding). The one statement of that rule: the moments
+/// (`linear::syrk_upper_add`) and the memo's padding (`network::GEMM_KERNEL_ABOVE`) follow it.
+pub(crate) const NALGEBRA_SMALL_DIM: usize = 5;
 
 /// `y[:, 0..n] = w x[:, 0..n] + b`, with the bits nalgebra's `gemm` followed by `+= b` gives,
 /// if this CPU and these sizes take the path described in the module's comment; otherwise

@@ -2,6 +2,7 @@
 //! generalized symmetric eigenproblem solved by whitening ([`solve_linear_sfa`]), producing a
 //! [`LinearSfa`] projection `y = W x + b`.
 
+use crate::sfa::gemm::NALGEBRA_SMALL_DIM;
 use nalgebra::{DMatrix, DVector, RealField, SymmetricEigen};
 use serde::{Deserialize, Serialize};
 
@@ -90,10 +91,6 @@ macro_rules! moment_elem {
 moment_elem!(f32, matrixmultiply::sgemm);
 moment_elem!(f64, matrixmultiply::dgemm);
 
-/// Smallest dimension that nalgebra's `gemm` hands to matrixmultiply (it computes smaller
-/// products column by column, with other rounding).
-const NALGEBRA_GEMM_MIN: usize = 6;
-
 /// `out += a a^T` (upper triangle only, in f64) for the first `ncols` columns of `a`
 /// (`d x ncols`, f32 or f64). The rows are split into blocks and only block pairs `i <= j`
 /// are multiplied, saving ~40% of the flops of a full GEMM for d = 560.
@@ -112,7 +109,7 @@ fn syrk_upper_add<T: MomentElem>(a: &DMatrix<T>, ncols: usize, out: &mut DMatrix
     let nb = d.div_ceil(SYRK_BLOCK);
     let bs = d.div_ceil(nb);
     let last = d - (nb - 1) * bs;
-    if ncols < NALGEBRA_GEMM_MIN || last < NALGEBRA_GEMM_MIN {
+    if ncols <= NALGEBRA_SMALL_DIM || last <= NALGEBRA_SMALL_DIM {
         return syrk_upper_add_small(a, ncols, out, nb, bs);
     }
     assert!(

@@ -110,7 +110,7 @@ fn column_mut(v: &mut [f32], c: usize, d: usize) -> &mut [f32] {
 /// nalgebra's `gemm` computes more than this many columns with matrixmultiply's kernel and
 /// fewer column by column (`gemv`). Each computes a column with the same arithmetic whatever
 /// the other columns are, so a column's bits depend only on which of the two runs.
-const GEMM_KERNEL_ABOVE: usize = 5;
+const GEMM_KERNEL_ABOVE: usize = crate::sfa::gemm::NALGEBRA_SMALL_DIM;
 
 /// What one stream of frames last fed each node position of each layer, and what the node
 /// gave for it: a position whose input is bit for bit the one remembered gets the remembered
